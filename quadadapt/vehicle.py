@@ -1,0 +1,356 @@
+"""The vehicle: Table 1 parameters, the "true" vehicle, and the compiled MuJoCo model.
+
+Frames: world z up; body x forward, y left, z up. Units SI. The model file
+``models/quadrotor/quadrotor.xml`` gives the geometry; :func:`build_model` loads it through
+``MjSpec`` and writes the parameters into it, so one file serves the viewer and every scenario.
+Ground truth is always read back from the compiled ``MjModel`` (:class:`GroundTruth`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .errors import ParameterError
+from .mixer import Mixer, rotor_layout
+
+MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "quadrotor"
+VEHICLE_XML = MODEL_DIR / "quadrotor.xml"
+SCENE_XML = MODEL_DIR / "scene.xml"
+
+BODY = "quadrotor"
+ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
+DRAG_ACTUATORS = ("drag_x", "drag_y", "drag_z")
+
+INTEGRATORS = {
+    "euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
+
+
+def _vec(value, n: int, name: str) -> tuple[float, ...]:
+    arr = np.asarray(value, dtype=float).reshape(-1)
+    if arr.shape != (n,):
+        raise ParameterError(f"{name}: expected {n} numbers, got {list(np.asarray(value).reshape(-1))}")
+    if not np.all(np.isfinite(arr)):
+        raise ParameterError(f"{name}: must be finite, got {arr.tolist()}")
+    return tuple(float(x) for x in arr)
+
+
+def _positive(value: float, name: str) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ParameterError(f"{name}: must be a positive number, got {value!r}")
+    return float(value)
+
+
+def check_inertia_tensor(tensor_kg_m2: np.ndarray, name: str) -> None:
+    """Reject a tensor that no rigid body can have: asymmetric, not positive definite, or with
+    principal moments that break a triangle inequality (``A + B >= C``, cyclic)."""
+    t = np.asarray(tensor_kg_m2, dtype=float)
+    if t.shape != (3, 3) or not np.all(np.isfinite(t)):
+        raise ParameterError(f"{name}: must be a finite 3x3 tensor, got {t.tolist()}")
+    if not np.allclose(t, t.T, rtol=0, atol=1e-15):
+        raise ParameterError(f"{name}: tensor is not symmetric: {t.tolist()}")
+    eig = np.linalg.eigvalsh(t)
+    if np.any(eig <= 0):
+        raise ParameterError(
+            f"{name}: tensor is not positive definite (principal moments {np.round(eig, 8).tolist()} kg·m²)"
+        )
+    labels = ("Ix", "Iy", "Iz")
+    diag = np.diag(t)
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        if diag[j] + diag[k] < diag[i] * (1 - 1e-12):
+            raise ParameterError(
+                f"{name}: breaks the triangle inequality {labels[j]} + {labels[k]} >= {labels[i]} "
+                f"({diag[j]:.6g} + {diag[k]:.6g} < {diag[i]:.6g} kg·m²)"
+            )
+    # With products of inertia the condition that physics (and MuJoCo's compiler) imposes is on
+    # the principal moments.
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        if eig[j] + eig[k] < eig[i] * (1 - 1e-12):
+            raise ParameterError(
+                f"{name}: principal moments {np.round(eig, 8).tolist()} kg·m² break a triangle inequality"
+            )
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Nominal vehicle (paper Table 1, plus SPEC §2's choices). What the controller believes."""
+
+    mass_kg: float = 0.52
+    gravity_m_s2: float = 9.8
+    drag_kt_n_s_m: float = 0.95
+    arm_length_m: float = 0.205
+    rotor_drag_factor_d: float = 7.5e-7  # N·m·s², rotor torque d·Ω²
+    thrust_factor_b: float = 3.13e-5  # N·s², rotor thrust b·Ω² (choice: OS4 value)
+    inertia_kg_m2: tuple[float, float, float] = (0.0069, 0.0069, 0.0129)
+
+    def __post_init__(self) -> None:
+        for name in ("mass_kg", "gravity_m_s2", "arm_length_m", "rotor_drag_factor_d", "thrust_factor_b"):
+            _positive(getattr(self, name), f"vehicle.{name}")
+        if not (math.isfinite(self.drag_kt_n_s_m) and self.drag_kt_n_s_m >= 0):
+            raise ParameterError(f"vehicle.drag_kt_n_s_m: must be >= 0, got {self.drag_kt_n_s_m!r}")
+        inertia = _vec(self.inertia_kg_m2, 3, "vehicle.inertia_kg_m2")
+        object.__setattr__(self, "inertia_kg_m2", inertia)
+        check_inertia_tensor(np.diag(inertia), "vehicle.inertia_kg_m2")
+
+    @property
+    def yaw_coeff_m(self) -> float:
+        """c = d/b: yaw reaction torque per newton of rotor thrust (m)."""
+        return self.rotor_drag_factor_d / self.thrust_factor_b
+
+    @property
+    def hover_thrust_per_rotor_n(self) -> float:
+        return self.mass_kg * self.gravity_m_s2 / 4.0
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """How the true vehicle differs from the nominal one.
+
+    inertia_scale: per-axis factors on the nominal (Ix, Iy, Iz); ignored if inertia_kg_m2 is set.
+    inertia_kg_m2: absolute true (Ix, Iy, Iz), body axes.
+    products_kg_m2: products of inertia (Ixy, Ixz, Iyz) of the true tensor, body axes.
+    com_offset_m: CoM position in the body frame (m).
+    mass_scale / mass_kg: true mass as a factor on nominal, or absolute (mass_kg wins).
+    """
+
+    inertia_scale: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    inertia_kg_m2: tuple[float, float, float] | None = None
+    products_kg_m2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    mass_scale: float = 1.0
+    mass_kg: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "inertia_scale", _vec(self.inertia_scale, 3, "vehicle.true.inertia_scale"))
+        if self.inertia_kg_m2 is not None:
+            object.__setattr__(self, "inertia_kg_m2", _vec(self.inertia_kg_m2, 3, "vehicle.true.inertia_kg_m2"))
+        object.__setattr__(self, "products_kg_m2", _vec(self.products_kg_m2, 3, "vehicle.true.products_kg_m2"))
+        object.__setattr__(self, "com_offset_m", _vec(self.com_offset_m, 3, "vehicle.true.com_offset_m"))
+        if self.mass_kg is not None:
+            _positive(self.mass_kg, "vehicle.true.mass_kg")
+        _positive(self.mass_scale, "vehicle.true.mass_scale")
+
+    def mass(self, nominal: VehicleParams) -> float:
+        return self.mass_kg if self.mass_kg is not None else nominal.mass_kg * self.mass_scale
+
+    def inertia_tensor(self, nominal: VehicleParams) -> np.ndarray:
+        """The requested true inertia tensor (3, 3) about the CoM, body axes (kg·m²)."""
+        diag = (
+            np.array(self.inertia_kg_m2)
+            if self.inertia_kg_m2 is not None
+            else np.array(nominal.inertia_kg_m2) * np.array(self.inertia_scale)
+        )
+        ixy, ixz, iyz = self.products_kg_m2
+        return np.array([[diag[0], ixy, ixz], [ixy, diag[1], iyz], [ixz, iyz, diag[2]]])
+
+
+@dataclass(frozen=True)
+class RotorParams:
+    """Rotor actuation.
+
+    mode: ``ideal`` applies commanded thrusts exactly and at once, of either sign (the paper's
+    model); ``limited`` clips each thrust to ``[0, f_max]`` and lags it with a first-order motor
+    of time constant ``tau_m_s`` (0 = no lag).
+    f_max_n: per-rotor limit; default ``thrust_to_weight · m·g / 4``.
+    """
+
+    mode: str = "limited"
+    thrust_to_weight: float = 2.5
+    f_max_n: float | None = None
+    tau_m_s: float = 0.02
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("ideal", "limited"):
+            raise ParameterError(f"rotors.mode: must be 'ideal' or 'limited', got {self.mode!r}")
+        _positive(self.thrust_to_weight, "rotors.thrust_to_weight")
+        if self.f_max_n is not None:
+            _positive(self.f_max_n, "rotors.f_max_n")
+        if not (math.isfinite(self.tau_m_s) and self.tau_m_s >= 0):
+            raise ParameterError(f"rotors.tau_m_s: must be >= 0, got {self.tau_m_s!r}")
+
+    def max_thrust_n(self, nominal: VehicleParams) -> float | None:
+        if self.mode == "ideal":
+            return None
+        if self.f_max_n is not None:
+            return self.f_max_n
+        return self.thrust_to_weight * nominal.hover_thrust_per_rotor_n
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """The true vehicle as MuJoCo simulates it, read from the compiled model.
+
+    inertia_kg_m2: full tensor (3, 3) about the CoM in body axes; ``diag_kg_m2`` its diagonal.
+    com_m: CoM in the body frame. ``w1`` = diag of W1 from the diagonal (paper (3)).
+    """
+
+    mass_kg: float
+    com_m: np.ndarray
+    inertia_kg_m2: np.ndarray
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel, body: str = BODY) -> GroundTruth:
+        b = model.body(body).id
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.body_iquat[b])
+        rot = rot.reshape(3, 3)
+        tensor = rot @ np.diag(model.body_inertia[b]) @ rot.T
+        return cls(float(model.body_mass[b]), model.body_ipos[b].copy(), tensor)
+
+    @property
+    def diag_kg_m2(self) -> np.ndarray:
+        return np.diag(self.inertia_kg_m2).copy()
+
+    @property
+    def w1(self) -> np.ndarray:
+        ix, iy, iz = self.diag_kg_m2
+        return np.array([(iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz])
+
+
+def _principal_axes(tensor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Principal moments (3,) and the w-first quaternion of the principal frame in body axes."""
+    if np.count_nonzero(tensor - np.diag(np.diag(tensor))) == 0:
+        return np.diag(tensor).copy(), np.array([1.0, 0.0, 0.0, 0.0])
+    moments, axes = np.linalg.eigh(tensor)
+    if np.linalg.det(axes) < 0:
+        axes[:, 2] *= -1.0
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, axes.reshape(-1))
+    return moments, quat
+
+
+@dataclass
+class Vehicle:
+    """A compiled quadrotor: spec, model, element ids, and its ground truth."""
+
+    spec: mujoco.MjSpec
+    model: mujoco.MjModel
+    nominal: VehicleParams
+    rotors: RotorParams
+    truth: GroundTruth
+    rotor_ids: np.ndarray = field(repr=False)
+    max_thrust_n: float | None
+
+    def new_data(self, keyframe: str | None = "hover") -> mujoco.MjData:
+        data = mujoco.MjData(self.model)
+        if keyframe is not None:
+            mujoco.mj_resetDataKeyframe(self.model, data, self.model.key(keyframe).id)
+        return data
+
+    def set_rotor_thrusts(self, data: mujoco.MjData, thrust_n: np.ndarray) -> np.ndarray:
+        """Write rotor commands (4,) in N; returns a bool mask (4,) of commands clipped to the
+        rotors' range (always False for ideal rotors)."""
+        thrust_n = np.asarray(thrust_n, dtype=float)
+        if self.max_thrust_n is None:
+            data.ctrl[self.rotor_ids] = thrust_n
+            return np.zeros(4, dtype=bool)
+        clipped = np.clip(thrust_n, 0.0, self.max_thrust_n)
+        data.ctrl[self.rotor_ids] = clipped
+        return clipped != thrust_n
+
+    def rotor_forces_n(self, data: mujoco.MjData) -> np.ndarray:
+        """Thrust of each rotor (after lag and limits), N, as of the last evaluation of the
+        dynamics: after ``mj_step`` that is the start of the step just taken."""
+        return data.actuator_force[self.rotor_ids].copy()
+
+    def to_xml(self) -> str:
+        return self.spec.to_xml()
+
+
+def build_model(
+    nominal: VehicleParams | None = None,
+    perturbation: Perturbation | None = None,
+    rotors: RotorParams | None = None,
+    *,
+    timestep_s: float = 1e-4,
+    integrator: str = "rk4",
+    scene: bool = False,
+    start_pos_m: tuple[float, float, float] = (0.0, 0.0, 1.0),
+) -> Vehicle:
+    """Compile the true vehicle: nominal parameters, perturbed, with the given rotor mode.
+
+    ``scene=True`` loads ``scene.xml`` (floor, light, chase camera) instead of the bare vehicle.
+    """
+    nominal = nominal or VehicleParams()
+    perturbation = perturbation or Perturbation()
+    rotors = rotors or RotorParams()
+    if integrator not in INTEGRATORS:
+        raise ParameterError(f"simulation.integrator: must be one of {sorted(INTEGRATORS)}, got {integrator!r}")
+    _positive(timestep_s, "simulation.timestep_s")
+
+    mass = perturbation.mass(nominal)
+    tensor = perturbation.inertia_tensor(nominal)
+    check_inertia_tensor(tensor, "vehicle.true.inertia_kg_m2")
+    moments, iquat = _principal_axes(tensor)
+    com = np.array(perturbation.com_offset_m)
+
+    spec = mujoco.MjSpec.from_file(str(SCENE_XML if scene else VEHICLE_XML))
+    spec.option.timestep = timestep_s
+    spec.option.integrator = INTEGRATORS[integrator]
+    spec.option.gravity = [0.0, 0.0, -nominal.gravity_m_s2]
+
+    body = spec.body(BODY)
+    body.pos = list(start_pos_m)
+    body.explicitinertial = True
+    body.mass = mass
+    body.ipos = com
+    body.iquat = iquat
+    body.inertia = moments
+    spec.site("com").pos = com
+
+    positions, spins = rotor_layout(nominal.arm_length_m)
+    f_max = rotors.max_thrust_n(nominal)
+    for i, (name, r_b, s) in enumerate(zip(ROTORS, positions, spins), start=1):
+        spec.site(name).pos = r_b
+        spec.geom(f"arm{i}").fromto = [0.0, 0.0, 0.0, r_b[0], r_b[1], 0.0]
+        for geom in (f"motor{i}", f"{name}_disc"):
+            g = spec.geom(geom)
+            g.pos = [r_b[0], r_b[1], g.pos[2]]
+        act = spec.actuator(name)
+        act.gear = [0.0, 0.0, 1.0, 0.0, 0.0, s * nominal.yaw_coeff_m]
+        if f_max is None:
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+            act.dyntype = mujoco.mjtDyn.mjDYN_NONE
+        else:
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.ctrlrange = [0.0, f_max]
+            if rotors.tau_m_s > 0:
+                act.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
+                act.dynprm[0] = rotors.tau_m_s
+            else:
+                act.dyntype = mujoco.mjtDyn.mjDYN_NONE
+    for name in DRAG_ACTUATORS:
+        spec.actuator(name).biasprm[2] = -nominal.drag_kt_n_s_m
+
+    hover = spec.key("hover")
+    hover_n = mass * nominal.gravity_m_s2 / 4.0
+    hover.qpos = [*start_pos_m, 1.0, 0.0, 0.0, 0.0]
+    hover.ctrl = [hover_n] * 4 + [0.0] * len(DRAG_ACTUATORS)
+    lagged = f_max is not None and rotors.tau_m_s > 0
+    hover.act = [hover_n] * 4 if lagged else []
+
+    try:
+        model = spec.compile()
+    except ValueError as exc:  # MuJoCo's compiler message is multi-line; keep the first line
+        raise ParameterError(f"vehicle: MuJoCo rejected the model: {str(exc).splitlines()[0]}") from None
+    rotor_ids = np.array([model.actuator(n).id for n in ROTORS])
+    return Vehicle(spec, model, nominal, rotors, GroundTruth.from_model(model), rotor_ids, f_max)
+
+
+def nominal_mixer(nominal: VehicleParams, rotors: RotorParams) -> Mixer:
+    """The mixer the controller uses: nominal geometry, and the rotors' thrust range."""
+    positions, spins = rotor_layout(nominal.arm_length_m)
+    f_max = rotors.max_thrust_n(nominal)
+    if f_max is None:
+        return Mixer(positions, spins, nominal.yaw_coeff_m)
+    return Mixer(positions, spins, nominal.yaw_coeff_m, 0.0, f_max)
