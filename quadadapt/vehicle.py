@@ -131,14 +131,14 @@ class Perturbation:
     mass_kg: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "inertia_scale", _vec(self.inertia_scale, 3, "vehicle.true.inertia_scale"))
+        object.__setattr__(self, "inertia_scale", _vec(self.inertia_scale, 3, "vehicle.perturbation.inertia_scale"))
         if self.inertia_kg_m2 is not None:
-            object.__setattr__(self, "inertia_kg_m2", _vec(self.inertia_kg_m2, 3, "vehicle.true.inertia_kg_m2"))
-        object.__setattr__(self, "products_kg_m2", _vec(self.products_kg_m2, 3, "vehicle.true.products_kg_m2"))
-        object.__setattr__(self, "com_offset_m", _vec(self.com_offset_m, 3, "vehicle.true.com_offset_m"))
+            object.__setattr__(self, "inertia_kg_m2", _vec(self.inertia_kg_m2, 3, "vehicle.perturbation.inertia_kg_m2"))
+        object.__setattr__(self, "products_kg_m2", _vec(self.products_kg_m2, 3, "vehicle.perturbation.products_kg_m2"))
+        object.__setattr__(self, "com_offset_m", _vec(self.com_offset_m, 3, "vehicle.perturbation.com_offset_m"))
         if self.mass_kg is not None:
-            _positive(self.mass_kg, "vehicle.true.mass_kg")
-        _positive(self.mass_scale, "vehicle.true.mass_scale")
+            _positive(self.mass_kg, "vehicle.perturbation.mass_kg")
+        _positive(self.mass_scale, "vehicle.perturbation.mass_scale")
 
     def mass(self, nominal: VehicleParams) -> float:
         return self.mass_kg if self.mass_kg is not None else nominal.mass_kg * self.mass_scale
@@ -290,7 +290,7 @@ def build_model(
 
     mass = perturbation.mass(nominal)
     tensor = perturbation.inertia_tensor(nominal)
-    check_inertia_tensor(tensor, "vehicle.true.inertia_kg_m2")
+    check_inertia_tensor(tensor, "vehicle.perturbation.inertia_kg_m2")
     moments, iquat = _principal_axes(tensor)
     com = np.array(perturbation.com_offset_m)
 

@@ -161,11 +161,11 @@ def test_absolute_inertia_overrides_scale():
 @pytest.mark.parametrize(
     "make,fragment",
     [
-        (lambda: Perturbation(mass_kg=-0.1), "vehicle.true.mass_kg: must be a positive number, got -0.1"),
+        (lambda: Perturbation(mass_kg=-0.1), "vehicle.perturbation.mass_kg: must be a positive number, got -0.1"),
         (lambda: build_model(perturbation=Perturbation(inertia_kg_m2=(0.003, 0.003, 0.0129))),
-         "vehicle.true.inertia_kg_m2: breaks the triangle inequality Ix + Iy >= Iz (0.003 + 0.003 < 0.0129"),
+         "vehicle.perturbation.inertia_kg_m2: breaks the triangle inequality Ix + Iy >= Iz (0.003 + 0.003 < 0.0129"),
         (lambda: build_model(perturbation=Perturbation(products_kg_m2=(0.02, 0.0, 0.0))),
-         "vehicle.true.inertia_kg_m2: tensor is not positive definite"),
+         "vehicle.perturbation.inertia_kg_m2: tensor is not positive definite"),
         (lambda: VehicleParams(mass_kg=0.0), "vehicle.mass_kg: must be a positive number, got 0.0"),
         (lambda: RotorParams(mode="fast"), "rotors.mode: must be 'ideal' or 'limited', got 'fast'"),
     ],

@@ -1,0 +1,91 @@
+"""Command line: ``quadadapt run SCENARIO`` and ``quadadapt validate SCENARIO...``.
+
+Exit codes: 0 the scenario's expectations hold (or every file is valid), 1 they do not,
+2 bad input (one line on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from .errors import QuadadaptError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # argparse's own errors: one line and exit 2
+        self.exit(EXIT_BAD_INPUT, f"error: {message}\n")
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .runner import RECORDING, run_scenario
+    from .scenario import load_scenario
+    from .summary import format_table
+
+    scenario = load_scenario(args.scenario)
+    for warning in scenario.stability_warnings():
+        print(f"warning: {warning}", file=sys.stderr)
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    print(f"flying {scenario.name}: {scenario.simulation.duration_s:g} s, {scenario.rotors.mode} rotors, "
+          f"{scenario.simulation.integrator} at {scenario.simulation.timestep_s:g} s, control {scenario.simulation.control_rate_hz:g} Hz",
+          flush=True)
+    summary = run_scenario(scenario, out)
+    recording = str(out / RECORDING) if "recording" in summary["files"] else None
+    print(format_table(summary, recording))
+    print(f"run folder: {out}")
+    if recording and (args.spawn or args.serve):
+        viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+        command = [viewer, recording] if args.spawn else [viewer, "--serve-web", recording]
+        subprocess.Popen(command)
+    return EXIT_OK if summary["expectations_passed"] else EXIT_FAILED
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from .scenario import load_scenario
+
+    worst = EXIT_OK
+    for path in args.scenarios:
+        try:
+            scenario = load_scenario(path)
+        except QuadadaptError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            worst = EXIT_BAD_INPUT
+            continue
+        for warning in scenario.stability_warnings():
+            print(f"warning: {path}: {warning}", file=sys.stderr)
+        print(f"ok: {path} ({scenario.name})")
+    return worst
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="quadadapt", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="fly a scenario and write a run folder")
+    run.add_argument("scenario", help="scenario YAML file")
+    run.add_argument("--out", help="run folder (default: runs/<scenario name>)")
+    viewer = run.add_mutually_exclusive_group()
+    viewer.add_argument("--spawn", action="store_true", help="open the recording in a Rerun viewer afterwards")
+    viewer.add_argument("--serve", action="store_true", help="serve the recording to a web viewer afterwards")
+    run.set_defaults(func=_cmd_run)
+    validate = sub.add_parser("validate", help="check scenario files without flying them")
+    validate.add_argument("scenarios", nargs="+")
+    validate.set_defaults(func=_cmd_validate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except QuadadaptError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())

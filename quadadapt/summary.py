@@ -1,0 +1,121 @@
+"""The summary of a flight (``summary.json``) and the check of its expectations."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .scenario import Bound, Scenario
+from .sim import FlightResult
+
+PER_AXIS = {"inertia_error_pct": ("x", "y", "z"), "w1_error": ("x", "y", "z")}
+
+
+def _list(a) -> list[float]:
+    return [float(x) for x in np.asarray(a).reshape(-1)]
+
+
+def evaluate_expectations(scenario: Scenario, metrics: dict[str, Any], diverged: bool) -> list[dict[str, Any]]:
+    """One entry per bound: name, value, limit, passed. Per-axis metrics are compared by
+    magnitude, axis by axis. A diverged flight fails every metric bound: its numbers are not a
+    flight's result."""
+    expect = scenario.expect
+    out = [{"name": "diverged", "value": diverged, "limit": expect.diverged, "passed": diverged == expect.diverged}]
+    for name in ("inertia_error_pct", "w1_error", "position_rmse_m", "position_error_final_m",
+                 "rate_error_rms_rad_s", "saturated_fraction"):
+        bound: Bound | None = getattr(expect, name)
+        if bound is None:
+            continue
+        value = metrics[name]
+        axes = PER_AXIS.get(name)
+        values = [abs(v) for v in value] if axes else [value] * 3
+        for kind, limits in (("max", bound.max), ("min", bound.min)):
+            if limits is None:
+                continue
+            for i in range(3 if axes else 1):
+                v, lim = values[i], limits[i]
+                ok = (v <= lim if kind == "max" else v >= lim) and math.isfinite(v) and not (diverged and not expect.diverged)
+                label = f"|{name}[{axes[i]}]|" if axes else name
+                out.append({"name": f"{label} {'<=' if kind == 'max' else '>='} {lim:g}", "value": v, "limit": lim, "passed": bool(ok)})
+    return out
+
+
+def build_summary(result: FlightResult) -> dict[str, Any]:
+    scenario = result.scenario
+    truth = result.vehicle.truth
+    true_diag = truth.diag_kg_m2
+    error_pct = (result.w2_final_kg_m2 - true_diag) / true_diag * 100.0
+    w1_error = result.w1_final - truth.w1
+    diverged = result.diverged_reason is not None
+    metrics = {
+        "inertia_error_pct": _list(error_pct),
+        "w1_error": _list(w1_error),
+        **{k: float(v) for k, v in result.stats.items()},
+    }
+    expectations = evaluate_expectations(scenario, metrics, diverged)
+    passed = all(e["passed"] for e in expectations)
+    status = "diverged" if diverged else ("ok" if passed else "expectations-failed")
+    return {
+        "scenario": scenario.name,
+        "status": status,
+        "expectations_passed": passed,
+        "diverged_reason": result.diverged_reason,
+        "diverged_at_s": result.diverged_at_s,
+        "seed": scenario.seed,
+        "sim_time_s": result.sim_time_s,
+        "wall_time_s": result.wall_time_s,
+        "physics_steps": result.physics_steps,
+        "control_updates": result.control_updates,
+        "integrator": scenario.simulation.integrator,
+        "timestep_s": scenario.simulation.timestep_s,
+        "control_rate_hz": scenario.simulation.control_rate_hz,
+        "rotor_mode": scenario.rotors.mode,
+        "mass_true_kg": truth.mass_kg,
+        "com_true_m": _list(truth.com_m),
+        "inertia_true_kg_m2": _list(true_diag),
+        "inertia_tensor_true_kg_m2": [_list(row) for row in truth.inertia_kg_m2],
+        "inertia_initial_estimate_kg_m2": _list(result.w2_initial_kg_m2),
+        "inertia_final_estimate_kg_m2": _list(result.w2_final_kg_m2),
+        "inertia_error_pct": metrics["inertia_error_pct"],
+        "w1_true": _list(truth.w1),
+        "w1_initial_estimate": _list(result.w1_initial),
+        "w1_final_estimate": _list(result.w1_final),
+        "w1_error": metrics["w1_error"],
+        "position_rmse_m": metrics["position_rmse_m"],
+        "position_error_final_m": metrics["position_error_final_m"],
+        "rate_error_rms_rad_s": metrics["rate_error_rms_rad_s"],
+        "max_rotor_thrust_n": metrics["max_rotor_thrust_n"],
+        "rotor_thrust_limit_n": result.vehicle.max_thrust_n,
+        "saturated_fraction": metrics["saturated_fraction"],
+        "expectations": expectations,
+    }
+
+
+def format_table(summary: dict[str, Any], recording: str | None) -> str:
+    """The short table ``quadadapt run`` ends with."""
+    lines = [f"scenario {summary['scenario']}: {summary['status']}"
+             + (f" at t = {summary['diverged_at_s']:.3f} s ({summary['diverged_reason']})" if summary["diverged_reason"] else "")]
+    lines.append(f"{'axis':<5}{'true kg·m²':>13}{'initial':>13}{'final':>13}{'error %':>10}")
+    for i, axis in enumerate(("Ix", "Iy", "Iz")):
+        lines.append(
+            f"{axis:<5}{summary['inertia_true_kg_m2'][i]:>13.6f}{summary['inertia_initial_estimate_kg_m2'][i]:>13.6f}"
+            f"{summary['inertia_final_estimate_kg_m2'][i]:>13.6f}{summary['inertia_error_pct'][i]:>+10.2f}"
+        )
+    lines.append(
+        f"position RMSE {summary['position_rmse_m']:.4f} m, final error {summary['position_error_final_m']:.4f} m, "
+        f"saturated {100 * summary['saturated_fraction']:.1f}% of updates"
+    )
+    lines.append(
+        f"{summary['sim_time_s']:.2f} s simulated in {summary['wall_time_s']:.2f} s wall "
+        f"({summary['sim_time_s'] / max(summary['wall_time_s'], 1e-9):.1f}x real time)"
+    )
+    failed = [e for e in summary["expectations"] if not e["passed"]]
+    for e in failed:
+        lines.append(f"FAILED expectation {e['name']}: value {e['value']}")
+    if not failed:
+        lines.append(f"all {len(summary['expectations'])} expectations hold")
+    if recording:
+        lines.append(f"recording: {recording}   (open with: rerun {recording})")
+    return "\n".join(lines)
