@@ -220,6 +220,20 @@ class ControlOutput:
     adapting: np.ndarray  # (N,) adaptation ran this update
 
 
+def adaptation_rates(
+    gains: ControllerGains,
+    e: np.ndarray,
+    f: np.ndarray,
+    w1_hat: np.ndarray,
+    nu_d: np.ndarray,
+    nu_d_dot: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(dŴ1/dt, dŴ2/dt) of (26), elementwise: ``γ1·f⊙e`` and ``γ2·e⊙(α·e + Ŵ1⊙f − N2d)`` with
+    N2d = ν̇2d (``corrected``, which makes dV/dt = −α|e|²) or ν2d (``printed``)."""
+    n2d = nu_d_dot if gains.law == "corrected" else nu_d
+    return gains.gamma1 * f * e, gains.gamma2 * e * (gains.alpha * e + w1_hat * f - n2d)
+
+
 class AdaptiveController:
     """Nested controller for N vehicles sharing gains; call :meth:`reset`, then :meth:`update`
     exactly once per control period ``dt_s`` (zero-order hold in between)."""
@@ -301,10 +315,9 @@ class AdaptiveController:
             adapting &= ~mix.saturated
         if g.adapt:
             k = adapting[:, None] * self.dt_s
-            n2d = nu_d_dot if g.law == "corrected" else nu_d
-            # (26), both with the Ŵ1 that formed this update's torque.
-            self.w2_hat = self.w2_hat + k * g.gamma2 * e * (g.alpha * e + self.w1_hat * f - n2d)
-            self.w1_hat = self.w1_hat + k * g.gamma1 * f * e
+            dw1, dw2 = adaptation_rates(g, e, f, self.w1_hat, nu_d, nu_d_dot)
+            self.w1_hat = self.w1_hat + k * dw1
+            self.w2_hat = self.w2_hat + k * dw2
             if g.projection:
                 self.w1_hat = np.clip(self.w1_hat, -g.w1_bound, g.w1_bound)
                 self.w2_hat = np.clip(self.w2_hat, g.inertia_min_kg_m2, g.inertia_max_kg_m2)

@@ -1,0 +1,77 @@
+"""Bad input: one line naming the field, exit 2, no traceback."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from quadadapt.cli import main
+
+BAD = {
+    "unknown_key": ("controller:\n  alpah: 3\n", "controller.alpah: unknown key; did you mean 'alpha'?"),
+    "unknown_section": ("controler: {}\n", "controler: unknown key; did you mean 'controller'?"),
+    "wrong_type": ("controller:\n  alpha: fast\n", "controller.alpha: expected a number, got str 'fast'"),
+    "negative_mass": ("vehicle:\n  perturbation:\n    mass_kg: -0.5\n", "vehicle.perturbation.mass_kg: must be > 0, got -0.5"),
+    "triangle": (
+        "vehicle:\n  perturbation:\n    inertia_kg_m2: [0.003, 0.003, 0.0129]\n",
+        "vehicle.perturbation.inertia_kg_m2: breaks the triangle inequality Ix + Iy >= Iz",
+    ),
+    "bad_choice": ("rotors:\n  mode: idael\n", "rotors.mode: must be one of ['ideal', 'limited'], got 'idael' (did you mean 'ideal'?)"),
+    "unstable_alpha": ("controller:\n  alpha: 10000\n", "controller.alpha: α·Δt·Î/I"),
+    "period": ("simulation:\n  timestep_s: 0.0003\n", "simulation.control_rate_hz: the control period"),
+    "wrong_vector": ("controller:\n  kp: [1, 2]\n", "controller.kp: expected a number or a list of 3 numbers"),
+    "not_mapping": ("- 1\n- 2\n", "expected a mapping"),
+    "yaml_syntax": ("controller: {alpha: [1, 2\n", "not valid YAML"),
+    "unused_key": ("trajectory:\n  type: hover\n  radius_m: 2\n", "trajectory.radius_m: not used by type 'hover'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_input_is_one_line_and_exit_2(case, tmp_path, capsys):
+    text, expected = BAD[case]
+    path = tmp_path / f"{case}.yaml"
+    path.write_text(text)
+    for command in (["validate", str(path)], ["run", str(path), "--out", str(tmp_path / "out")]):
+        assert main(command) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0, err
+        assert err.startswith(f"error: {path}: ")
+        assert expected in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_file(tmp_path, capsys):
+    assert main(["run", str(tmp_path / "nope.yaml")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"error: {tmp_path / 'nope.yaml'}: no such scenario file"
+
+
+def test_real_process_exit_code_and_no_traceback(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text(textwrap.dedent("vehicle:\n  perturbation:\n    mass_kg: -1\n"))
+    proc = subprocess.run([sys.executable, "-m", "quadadapt", "run", str(path)], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().endswith("vehicle.perturbation.mass_kg: must be > 0, got -1.0")
+
+
+def test_validate_accepts_shipped_scenarios(capsys):
+    from pathlib import Path
+
+    paths = sorted(str(p) for p in (Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
+    assert main(["validate", *paths]) == 0
+    assert capsys.readouterr().out.count("ok: ") == len(paths)
+
+
+def test_failed_expectations_exit_1(tmp_path, capsys):
+    path = tmp_path / "strict.yaml"
+    path.write_text(
+        "trajectory: {type: hover}\nsimulation: {duration_s: 0.2}\nlogging: {rerun: false}\n"
+        "expect:\n  inertia_error_pct: {max: 0.001}\n"
+        "vehicle:\n  perturbation: {inertia_scale: [1.3, 1.3, 1.3]}\n"
+    )
+    assert main(["run", str(path), "--out", str(tmp_path / "run")]) == 1
+    assert "FAILED expectation" in capsys.readouterr().out

@@ -1,0 +1,41 @@
+"""Every shipped scenario is a test: it runs, and its own expectations must hold. A change to the
+controller that breaks tracking or identification fails here."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from quadadapt.cli import main
+from quadadapt.scenario import load_scenario
+
+SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
+
+
+def test_scenarios_are_shipped():
+    names = {p.stem for p in SCENARIOS}
+    assert {"identify", "paper", "hover", "circle"} <= names
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_shipped_scenario_meets_its_expectations(path, tmp_path, capsys):
+    code = main(["run", str(path), "--out", str(tmp_path)])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    failed = [e for e in summary["expectations"] if not e["passed"]]
+    assert code == 0, f"{path.stem}: {summary['status']}; failed: {failed}"
+    assert summary["status"] == "ok"
+    assert (tmp_path / "flight.npz").is_file() and (tmp_path / "model.xml").is_file()
+    assert (tmp_path / "recording.rrd").is_file() == load_scenario(path).logging.rerun
+    out = capsys.readouterr().out
+    assert "Ix" in out and "recording:" in out
+
+
+def test_identify_finds_every_axis_within_two_percent(tmp_path):
+    """The README's default, checked against the issue's bar (not only the file's own)."""
+    scenario = load_scenario(SCENARIOS[[p.stem for p in SCENARIOS].index("identify")])
+    assert scenario.simulation.duration_s <= 30
+    assert scenario.rotors.mode == "limited" and scenario.rotors.tau_m_s > 0
+    assert all(abs(s - 1) >= 0.1 for s in scenario.vehicle.perturbation.inertia_scale)
+    assert scenario.expect.inertia_error_pct.max == (2.0, 2.0, 2.0)
