@@ -20,7 +20,7 @@ from typing import Callable, Iterator
 import mujoco
 import numpy as np
 
-from .controller import AdaptiveController, outer_loop, quat_from_euler_zyx
+from .controller import AdaptiveController, j2_inverse, outer_loop, quat_from_euler_zyx
 from .scenario import Scenario
 from .vehicle import Vehicle, build_model, nominal_mixer
 
@@ -87,7 +87,11 @@ class FlightResult:
 
 
 def initial_state(scenario: Scenario, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
-    """(position, velocity (world), quaternion wxyz, body rates, initial collective thrust N)."""
+    """(position, velocity (world), quaternion wxyz, body rates, initial collective thrust N).
+
+    With ``attitude: trajectory`` the start is consistent with the reference: the attitude the
+    outer loop asks for at t = 0 and the body rates of the desired yaw rate (plus any rates the
+    scenario adds)."""
     init = scenario.initial_state
     ref = scenario.trajectory_fn()(0.0)
     nominal = scenario.nominal()
@@ -104,6 +108,9 @@ def initial_state(scenario: Scenario, rng: np.random.Generator) -> tuple[np.ndar
     else:
         euler = np.array(init.euler_rad)
     nu = np.array(init.body_rates_rad_s)
+    if init.attitude == "trajectory":
+        # Consistent with the reference: the body rates that turn the heading at ψ̇d(0).
+        nu = nu + j2_inverse(euler[None])[0] @ np.array([0.0, 0.0, ref.yaw_rate_rad_s])
     if init.random_body_rates_rad_s > 0:
         nu = nu + rng.uniform(-init.random_body_rates_rad_s, init.random_body_rates_rad_s, 3)
     return pos, vel, quat_from_euler_zyx(euler), nu, float(nominal.mass_kg * norm[0])
