@@ -1,4 +1,4 @@
-"""Command line: ``quadadapt run SCENARIO`` and ``quadadapt validate SCENARIO...``.
+"""Command line: ``quadadapt run | validate | compare | figures``.
 
 Exit codes: 0 the scenario's expectations hold (or every file is valid), 1 they do not,
 2 bad input (one line on stderr, no traceback).
@@ -38,11 +38,40 @@ def _cmd_run(args: argparse.Namespace) -> int:
     recording = str(out / RECORDING) if "recording" in summary["files"] else None
     print(format_table(summary, recording))
     print(f"run folder: {out}")
+    passed = summary["expectations_passed"]
+    if args.baselines:
+        from .compare import compare, render
+
+        folders = [str(out)]
+        for variant in ("fixed-nominal", "fixed-true"):
+            if variant == scenario.controller.variant:
+                continue
+            folder = out.with_name(f"{out.name}-{variant}")
+            base = run_scenario(scenario.with_variant(variant), folder)
+            print(f"baseline {variant}: position RMSE {base['position_rmse_m']:.4f} m, {base['status']} -> {folder}")
+            folders.append(str(folder))
+        print(render(compare(folders), "table"), end="")
     if recording and (args.spawn or args.serve):
         viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
         command = [viewer, recording] if args.spawn else [viewer, "--serve-web", recording]
         subprocess.Popen(command)
-    return EXIT_OK if summary["expectations_passed"] else EXIT_FAILED
+    return EXIT_OK if passed else EXIT_FAILED
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from .compare import compare, render
+
+    print(render(compare(args.runs), args.format), end="")
+    return EXIT_OK
+
+
+def _cmd_figures(args: argparse.Namespace) -> int:
+    from .figures import make_figures
+
+    manifest = make_figures(args.run)
+    for name, entry in manifest["figures"].items():
+        print(f"{Path(args.run) / 'figures' / entry['file']}")
+    return EXIT_OK
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -71,7 +100,16 @@ def build_parser() -> argparse.ArgumentParser:
     viewer = run.add_mutually_exclusive_group()
     viewer.add_argument("--spawn", action="store_true", help="open the recording in a Rerun viewer afterwards")
     viewer.add_argument("--serve", action="store_true", help="serve the recording to a web viewer afterwards")
+    run.add_argument("--baselines", action="store_true",
+                     help="also fly the fixed-nominal and fixed-true baselines into OUT-fixed-nominal and OUT-fixed-true, and compare")
     run.set_defaults(func=_cmd_run)
+    cmp = sub.add_parser("compare", help="estimated against true inertia across run folders")
+    cmp.add_argument("runs", nargs="+", metavar="RUN_DIR")
+    cmp.add_argument("--format", choices=("table", "markdown", "json"), default="table")
+    cmp.set_defaults(func=_cmd_compare)
+    figures = sub.add_parser("figures", help="PNG figures (the paper's Figs. 1-8 and the inertia) from a run folder")
+    figures.add_argument("run", metavar="RUN_DIR")
+    figures.set_defaults(func=_cmd_figures)
     validate = sub.add_parser("validate", help="check scenario files without flying them")
     validate.add_argument("scenarios", nargs="+")
     validate.set_defaults(func=_cmd_validate)

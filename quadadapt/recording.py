@@ -16,6 +16,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .analysis import MAX_STD_PCT, excitation_over_time
 from .sim import FlightResult
 from .vehicle import BODY, ROTORS
 
@@ -79,6 +80,7 @@ def blueprint() -> rrb.Blueprint:
                     plots("Ŵ1 vs true", "plots/w1"),
                     plots("Lyapunov V", "plots/lyapunov"),
                     plots("Rate error e", "plots/rate_error"),
+                    plots("Excitation: predicted std of each inertia (%)", "plots/excitation"),
                     name="Identification",
                 ),
                 rrb.Grid(
@@ -154,6 +156,12 @@ def write_recording(result: FlightResult, path: str | Path, application_id: str 
     if result.vehicle.max_thrust_n is not None:
         _constant(rec, "plots/rotor_thrust/limit", times, result.vehicle.max_thrust_n, n, "f_max")
     _series(rec, "plots/lyapunov/V", times, log["lyapunov_v"], "V (28)")
+    if n > 2:
+        t_ex, std_pct, _ = excitation_over_time(log, model, truth.com_m, np.array(scenario.vehicle.nominal.inertia_kg_m2))
+        ex_times = rr.TimeColumn(TIMELINE, duration=t_ex)
+        for i, label in enumerate(("Ix", "Iy", "Iz")):
+            _series(rec, f"plots/excitation/{label}", ex_times, np.minimum(std_pct[:, i], 100.0), f"{label} predicted std % (capped at 100)")
+        _constant(rec, "plots/excitation/limit", ex_times, MAX_STD_PCT, len(t_ex), "identifiable below")
     rec.flush()
     rec.disconnect()
     return path

@@ -146,6 +146,10 @@ def to_plain(obj) -> Any:
 
 # ---------------------------------------------------------------------------- schema
 _TABLE1 = VehicleParams()
+# adaptive: Theorem 3.1. fixed-nominal: the same controller with the estimates frozen at their
+# initial values (the nominal, wrong inertia by default). fixed-true: frozen at the true values
+# read from the compiled model (the best this controller structure can do with known inertia).
+VARIANTS = ("adaptive", "fixed-nominal", "fixed-true")
 
 
 @dataclass(frozen=True)
@@ -224,7 +228,7 @@ class ControllerSection:
     gamma1: float = num(0.1, gt=0)
     gamma2: float = num(0.01, gt=0)
     law: str = _f("corrected", _STR, choices=LAWS)
-    adapt: bool = _f(True, _BOOL)
+    variant: str = _f("adaptive", _STR, choices=VARIANTS)
     pause_on_saturation: bool = _f(True, _BOOL)
     tilt_limit_deg: float | None = num(None, gt=0, lt=90, optional=True)
     initial_estimate: EstimateSection = section(EstimateSection)
@@ -362,8 +366,14 @@ class Scenario:
     def controls_per_log(self) -> int:
         return max(1, int(round(self.simulation.control_rate_hz / self.logging.rate_hz)))
 
+    def with_variant(self, variant: str) -> Scenario:
+        """The same scenario flown by another controller variant (for baselines)."""
+        controller = dataclasses.replace(self.controller, variant=variant)
+        return dataclasses.replace(self, controller=controller)
+
     def initial_estimates(self) -> tuple[np.ndarray, np.ndarray]:
-        """(Ŵ1(0), Ŵ2(0)) with defaults from the nominal vehicle."""
+        """(Ŵ1(0), Ŵ2(0)) with defaults from the nominal vehicle (``fixed-true`` replaces them
+        with the truth once the model is compiled)."""
         nominal = np.array(self.vehicle.nominal.inertia_kg_m2)
         est = self.controller.initial_estimate
         w2 = np.array(est.inertia_kg_m2) if est.inertia_kg_m2 is not None else nominal
@@ -389,7 +399,7 @@ class Scenario:
             gamma1=c.gamma1,
             gamma2=c.gamma2,
             law=c.law,
-            adapt=c.adapt,
+            adapt=c.variant == "adaptive",
             projection=c.projection.enabled,
             inertia_min_kg_m2=nominal * c.projection.inertia_min_scale,
             inertia_max_kg_m2=nominal * c.projection.inertia_max_scale,

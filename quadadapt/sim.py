@@ -135,6 +135,8 @@ class Flight:
         self.steps_per_control = scenario.steps_per_control
         self.n_updates = int(round(sim.duration_s / self.dt_s))
         w1_0, w2_0 = scenario.initial_estimates()
+        if scenario.controller.variant == "fixed-true":
+            w1_0, w2_0 = self.vehicle.truth.w1, self.vehicle.truth.diag_kg_m2
         self.controller = AdaptiveController(
             scenario.gains(),
             nominal_mixer(nominal, rotors),

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from . import analysis
 from .scenario import Bound, Scenario
 from .sim import FlightResult
 
@@ -54,6 +55,26 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         "w1_error": _list(w1_error),
         **{k: float(v) for k, v in result.stats.items()},
     }
+    log = result.log
+    offline = analysis.offline_estimate(log, result.vehicle.model, truth.com_m, np.array(scenario.vehicle.nominal.inertia_kg_m2))
+    offline_error = (offline.inertia_kg_m2 - true_diag) / true_diag * 100.0
+    est_error_t = (log["w2_hat_kg_m2"] - true_diag) / true_diag * 100.0
+    within = {
+        f"time_within_{band}pct_s": [analysis.time_inside_band(log["t_s"], est_error_t[:, i], band) for i in range(3)]
+        for band in (5, 2)
+    }
+    warnings = []
+    for axis in offline.not_excited:
+        i = analysis.AXES.index(axis)
+        warnings.append(
+            f"I{axis} was not excited enough to be identified: with {analysis.GYRO_NOISE_RAD_S} rad/s gyro noise this "
+            f"flight pins it down only to ±{offline.predicted_std_pct[i]:.3g} % (1σ; limit {analysis.MAX_STD_PCT} %)"
+        )
+    for i, axis in enumerate(analysis.AXES):
+        if within["time_within_2pct_s"][i] is None and result.scenario.controller.variant == "adaptive":
+            warnings.append(f"I{axis} estimate did not converge: final error {error_pct[i]:+.3g} %, not inside ±2 % at the end")
+    if diverged:
+        warnings.append(f"diverged at t = {result.diverged_at_s:.3f} s: {result.diverged_reason}")
     expectations = evaluate_expectations(scenario, metrics, diverged)
     passed = all(e["passed"] for e in expectations)
     status = "diverged" if diverged else ("ok" if passed else "expectations-failed")
@@ -63,6 +84,7 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         "expectations_passed": passed,
         "diverged_reason": result.diverged_reason,
         "diverged_at_s": result.diverged_at_s,
+        "variant": scenario.controller.variant,
         "seed": scenario.seed,
         "sim_time_s": result.sim_time_s,
         "wall_time_s": result.wall_time_s,
@@ -83,12 +105,28 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         "w1_initial_estimate": _list(result.w1_initial),
         "w1_final_estimate": _list(result.w1_final),
         "w1_error": metrics["w1_error"],
+        "w1_implied_by_inertia_estimate": _list(analysis.w1_from_inertia(result.w2_final_kg_m2)),
+        "offline_inertia_kg_m2": _list(offline.inertia_kg_m2),
+        "offline_inertia_error_pct": _list(offline_error),
+        "offline_inertia_tensor_kg_m2": [_list(row) for row in offline.tensor_kg_m2],
+        "offline_residual_rms_nm_s": offline.residual_rms_nm_s,
+        "excitation": {
+            "predicted_std_pct": _list(offline.predicted_std_pct),
+            "information_min_eigenvalue": offline.min_eigenvalue,
+            "information_condition_number": offline.condition_number,
+            "not_excited": list(offline.not_excited),
+            "gyro_noise_rad_s": analysis.GYRO_NOISE_RAD_S,
+            "window_s": analysis.WINDOW_S,
+            "max_std_pct": analysis.MAX_STD_PCT,
+        },
+        **within,
         "position_rmse_m": metrics["position_rmse_m"],
         "position_error_final_m": metrics["position_error_final_m"],
         "rate_error_rms_rad_s": metrics["rate_error_rms_rad_s"],
         "max_rotor_thrust_n": metrics["max_rotor_thrust_n"],
         "rotor_thrust_limit_n": result.vehicle.max_thrust_n,
         "saturated_fraction": metrics["saturated_fraction"],
+        "warnings": warnings,
         "expectations": expectations,
     }
 
@@ -97,11 +135,12 @@ def format_table(summary: dict[str, Any], recording: str | None) -> str:
     """The short table ``quadadapt run`` ends with."""
     lines = [f"scenario {summary['scenario']}: {summary['status']}"
              + (f" at t = {summary['diverged_at_s']:.3f} s ({summary['diverged_reason']})" if summary["diverged_reason"] else "")]
-    lines.append(f"{'axis':<5}{'true kg·m²':>13}{'initial':>13}{'final':>13}{'error %':>10}")
+    lines.append(f"{'axis':<5}{'true kg·m²':>13}{'initial':>13}{'final':>13}{'error %':>10}{'offline':>13}{'error %':>10}")
     for i, axis in enumerate(("Ix", "Iy", "Iz")):
         lines.append(
             f"{axis:<5}{summary['inertia_true_kg_m2'][i]:>13.6f}{summary['inertia_initial_estimate_kg_m2'][i]:>13.6f}"
             f"{summary['inertia_final_estimate_kg_m2'][i]:>13.6f}{summary['inertia_error_pct'][i]:>+10.2f}"
+            f"{summary['offline_inertia_kg_m2'][i]:>13.6f}{summary['offline_inertia_error_pct'][i]:>+10.2f}"
         )
     lines.append(
         f"position RMSE {summary['position_rmse_m']:.4f} m, final error {summary['position_error_final_m']:.4f} m, "
@@ -111,6 +150,8 @@ def format_table(summary: dict[str, Any], recording: str | None) -> str:
         f"{summary['sim_time_s']:.2f} s simulated in {summary['wall_time_s']:.2f} s wall "
         f"({summary['sim_time_s'] / max(summary['wall_time_s'], 1e-9):.1f}x real time)"
     )
+    for warning in summary.get("warnings", []):
+        lines.append(f"warning: {warning}")
     failed = [e for e in summary["expectations"] if not e["passed"]]
     for e in failed:
         lines.append(f"FAILED expectation {e['name']}: value {e['value']}")

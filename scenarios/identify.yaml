@@ -1,13 +1,13 @@
 name: identify
 description: >
   The default: a rotor-limited vehicle (thrust up to 2.5x hover per rotor, 20 ms motor lag) whose
-  true inertia is 40/25/20 % above what the controller believes, flying a 3D Lissajous path with
+  true inertia differs from what the controller believes by +40 / +30 / -30 % (Ix, Iy, Iz), flying a 3D Lissajous path with
   a swinging heading so that all three axes are excited. The adaptive rate law must find Ix, Iy
   and Iz to within 2 % in 30 s.
 seed: 0
 vehicle:
   perturbation:
-    inertia_scale: [1.4, 1.25, 1.2]
+    inertia_scale: [1.4, 1.3, 0.7]
 rotors:
   mode: limited
   thrust_to_weight: 2.5

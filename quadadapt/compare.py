@@ -1,0 +1,155 @@
+"""``quadadapt compare``: estimated against true inertia across one or many run folders.
+
+Reads only each run's ``summary.json``. The JSON form (``--format json``) is the source of the
+table and markdown forms, and is documented in the README. Runs are listed in the order given;
+every number is taken from the summaries, so the output is as deterministic as they are.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from pathlib import Path
+from typing import Any
+
+from .errors import QuadadaptError
+from .runner import SUMMARY
+
+AXES = ("Ix", "Iy", "Iz")
+
+
+def _load(run_dir: str | Path) -> dict[str, Any]:
+    path = Path(run_dir) / SUMMARY
+    if not path.is_file():
+        raise QuadadaptError(f"{run_dir}: not a run folder (no {SUMMARY})")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise QuadadaptError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+
+
+def _run_entry(run_dir: str, s: dict[str, Any]) -> dict[str, Any]:
+    not_excited = set(s["excitation"]["not_excited"])
+    axes = {}
+    for i, axis in enumerate(AXES):
+        t2 = s["time_within_2pct_s"][i]
+        axes[axis] = {
+            "true_kg_m2": s["inertia_true_kg_m2"][i],
+            "initial_kg_m2": s["inertia_initial_estimate_kg_m2"][i],
+            "final_kg_m2": s["inertia_final_estimate_kg_m2"][i],
+            "error_pct": s["inertia_error_pct"][i],
+            "offline_kg_m2": s["offline_inertia_kg_m2"][i],
+            "offline_error_pct": s["offline_inertia_error_pct"][i],
+            "time_within_5pct_s": s["time_within_5pct_s"][i],
+            "time_within_2pct_s": t2,
+            # None for the fixed baselines: their estimates do not move, so nothing converges.
+            "converged": (t2 is not None and s["status"] != "diverged") if s["variant"] == "adaptive" else None,
+            "excited": axis[1].lower() not in not_excited,
+            "predicted_std_pct": s["excitation"]["predicted_std_pct"][i],
+        }
+    return {
+        "run": str(run_dir),
+        "scenario": s["scenario"],
+        "variant": s["variant"],
+        "status": s["status"],
+        "axes": axes,
+        "w1": {
+            "true": s["w1_true"],
+            "estimate": s["w1_final_estimate"],
+            "implied_by_inertia_estimate": s["w1_implied_by_inertia_estimate"],
+        },
+        "position_rmse_m": s["position_rmse_m"],
+        "rate_error_rms_rad_s": s["rate_error_rms_rad_s"],
+        "warnings": s.get("warnings", []),
+    }
+
+
+def _stats(values: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(values), "worst": max(values)}
+
+
+def compare(run_dirs: list[str]) -> dict[str, Any]:
+    """The comparison of run folders as a JSON-ready dict."""
+    if not run_dirs:
+        raise QuadadaptError("compare: give at least one run folder")
+    runs = [_run_entry(d, _load(d)) for d in run_dirs]
+    adaptive = [r for r in runs if r["variant"] == "adaptive"]
+    stats: dict[str, Any] = {"runs": len(runs), "adaptive_runs": len(adaptive)}
+    if adaptive:
+        stats["abs_error_pct"] = {a: _stats([abs(r["axes"][a]["error_pct"]) for r in adaptive]) for a in AXES}
+        stats["abs_offline_error_pct"] = {a: _stats([abs(r["axes"][a]["offline_error_pct"]) for r in adaptive]) for a in AXES}
+        stats["converged_fraction"] = {a: sum(r["axes"][a]["converged"] for r in adaptive) / len(adaptive) for a in AXES}
+        stats["position_rmse_m"] = _stats([r["position_rmse_m"] for r in adaptive])
+    by_scenario: dict[str, list[dict[str, Any]]] = {}
+    for r in runs:
+        by_scenario.setdefault(r["scenario"], []).append(r)
+    baselines = [
+        {
+            "scenario": name,
+            "position_rmse_m": {r["variant"]: r["position_rmse_m"] for r in group},
+            "rate_error_rms_rad_s": {r["variant"]: r["rate_error_rms_rad_s"] for r in group},
+        }
+        for name, group in by_scenario.items()
+        if len({r["variant"] for r in group}) > 1
+    ]
+    return {"runs": runs, "baselines": baselines, "statistics": stats}
+
+
+def _fmt_t(t: float | None) -> str:
+    return "never" if t is None else f"{t:.2f}"
+
+
+def _final_cell(axis: dict[str, Any]) -> str:
+    mark = {True: "", False: " (not converged)", None: " (fixed)"}[axis["converged"]]
+    return f"{axis['final_kg_m2']:.6f}{mark}"
+
+
+def render(result: dict[str, Any], fmt: str) -> str:
+    if fmt == "json":
+        return json.dumps(result, indent=2)
+    md = fmt == "markdown"
+    lines: list[str] = []
+    header = ["axis", "true", "initial", "final (online)", "error %", "offline", "error %", "t ±5 % (s)", "t ±2 % (s)", "excited (std %)"]
+    for r in result["runs"]:
+        title = f"{r['run']}: {r['scenario']}, {r['variant']}, {r['status']}"
+        rows = [
+            [a, f"{v['true_kg_m2']:.6f}", f"{v['initial_kg_m2']:.6f}", _final_cell(v), f"{v['error_pct']:+.2f}",
+             f"{v['offline_kg_m2']:.6f}", f"{v['offline_error_pct']:+.2f}", _fmt_t(v["time_within_5pct_s"]),
+             _fmt_t(v["time_within_2pct_s"]), f"{'yes' if v['excited'] else 'NO'} ({v['predicted_std_pct']:.2g})"]
+            for a, v in r["axes"].items()
+        ]
+        lines += [f"### {title}", ""] if md else [title]
+        lines += _table(header, rows, md)
+        w1 = r["w1"]
+        fmt3 = lambda xs: "[" + ", ".join(f"{x:+.3f}" for x in xs) + "]"  # noqa: E731
+        lines.append(f"{'' if md else '  '}Ŵ1 {fmt3(w1['estimate'])} vs true {fmt3(w1['true'])}; implied by the inertia estimate {fmt3(w1['implied_by_inertia_estimate'])}")
+        lines.append(f"{'' if md else '  '}position RMSE {r['position_rmse_m']:.4f} m")
+        for w in r["warnings"]:
+            lines.append(f"{'- ' if md else '  '}warning: {w}")
+        lines.append("")
+    if result["baselines"]:
+        variants = ["adaptive", "fixed-nominal", "fixed-true"]
+        lines.append("### Tracking by controller variant" if md else "tracking by controller variant")
+        rows = []
+        for b in result["baselines"]:
+            for key, label in (("position_rmse_m", "position RMSE (m)"), ("rate_error_rms_rad_s", "rate error RMS (rad/s)")):
+                rows.append([b["scenario"], label] + [f"{b[key][v]:.4f}" if v in b[key] else "-" for v in variants])
+        lines += _table(["scenario", "metric", *variants], rows, md) + [""]
+    st = result["statistics"]
+    if st.get("adaptive_runs", 0) > 1:
+        lines.append("### Over the adaptive runs" if md else f"over the {st['adaptive_runs']} adaptive runs")
+        rows = [[a, f"{st['abs_error_pct'][a]['median']:.2f}", f"{st['abs_error_pct'][a]['worst']:.2f}",
+                 f"{st['abs_offline_error_pct'][a]['median']:.2f}", f"{st['abs_offline_error_pct'][a]['worst']:.2f}",
+                 f"{100 * st['converged_fraction'][a]:.0f} %"] for a in AXES]
+        lines += _table(["axis", "|error| median %", "worst %", "offline median %", "worst %", "converged"], rows, md)
+        lines.append(f"position RMSE median {st['position_rmse_m']['median']:.4f} m, worst {st['position_rmse_m']['worst']:.4f} m")
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def _table(header: list[str], rows: list[list[str]], md: bool) -> list[str]:
+    if md:
+        out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        return out + ["| " + " | ".join(r) + " |" for r in rows]
+    widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    return ["  " + fmt.format(*header)] + ["  " + fmt.format(*r) for r in rows]
