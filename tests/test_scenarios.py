@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from quadadapt.cli import main
 from quadadapt.scenario import load_scenario
 
 SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
@@ -20,22 +19,22 @@ def test_scenarios_are_shipped():
 
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
-def test_shipped_scenario_meets_its_expectations(path, tmp_path, capsys):
-    code = main(["run", str(path), "--out", str(tmp_path)])
-    summary = json.loads((tmp_path / "summary.json").read_text())
+def test_shipped_scenario_meets_its_expectations(path, shipped_runs):
+    code, out, run = shipped_runs(path.stem)
+    summary = json.loads((run / "summary.json").read_text())
     failed = [e for e in summary["expectations"] if not e["passed"]]
     assert code == 0, f"{path.stem}: {summary['status']}; failed: {failed}"
     assert summary["status"] == "ok"
-    assert (tmp_path / "flight.npz").is_file() and (tmp_path / "model.xml").is_file()
-    assert (tmp_path / "recording.rrd").is_file() == load_scenario(path).logging.rerun
-    out = capsys.readouterr().out
+    assert (run / "flight.npz").is_file() and (run / "model.xml").is_file()
+    assert (run / "recording.rrd").is_file() == load_scenario(path).logging.rerun
     assert "Ix" in out and "recording:" in out
 
 
-def test_identify_finds_every_axis_within_two_percent(tmp_path):
+def test_identify_is_the_scenario_the_readme_promises():
     """The README's default, checked against the issue's bar (not only the file's own)."""
     scenario = load_scenario(SCENARIOS[[p.stem for p in SCENARIOS].index("identify")])
     assert scenario.simulation.duration_s <= 30
     assert scenario.rotors.mode == "limited" and scenario.rotors.tau_m_s > 0
-    assert all(abs(s - 1) >= 0.1 for s in scenario.vehicle.perturbation.inertia_scale)
+    scales = scenario.vehicle.perturbation.inertia_scale
+    assert all(abs(s - 1) >= 0.3 for s in scales) and len(set(scales)) == 3
     assert scenario.expect.inertia_error_pct.max == (2.0, 2.0, 2.0)

@@ -1,0 +1,32 @@
+"""Shared fixtures. The shipped scenarios are flown once per test session and their run folders
+shared, since several tests read them."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from pathlib import Path
+
+import pytest
+
+from quadadapt.cli import main
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+@pytest.fixture(scope="session")
+def shipped_runs(tmp_path_factory):
+    """name → (exit code, stdout, run folder) for every shipped scenario, flown lazily."""
+    root = tmp_path_factory.mktemp("runs")
+    cache: dict[str, tuple[int, str, Path]] = {}
+
+    def get(name: str):
+        if name not in cache:
+            out = root / name
+            printed = io.StringIO()
+            with contextlib.redirect_stdout(printed):
+                code = main(["run", str(SCENARIO_DIR / f"{name}.yaml"), "--out", str(out)])
+            cache[name] = (code, printed.getvalue(), out)
+        return cache[name]
+
+    return get
