@@ -24,11 +24,13 @@ LAWS = ("corrected", "printed")
 # ---------------------------------------------------------------------------- kinematics
 def euler_zyx_from_quat(quat_wxyz: np.ndarray) -> np.ndarray:
     """(N, 4) w-first quaternions → (N, 3) Euler angles (φ, θ, ψ), rad, ZYX convention."""
-    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, dtype=float), -1, 0)
-    phi = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    theta = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    psi = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return np.stack([phi, theta, psi], axis=-1)
+    q = np.asarray(quat_wxyz, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3,))
+    out[..., 0] = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    out[..., 1] = np.arcsin(np.minimum(np.maximum(2.0 * (w * y - z * x), -1.0), 1.0))
+    out[..., 2] = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return out
 
 
 def quat_from_euler_zyx(euler_rad: np.ndarray) -> np.ndarray:
@@ -57,19 +59,27 @@ def rotation_from_euler_zyx(euler_rad: np.ndarray) -> np.ndarray:
 
 def body_z_from_quat(quat_wxyz: np.ndarray) -> np.ndarray:
     """(N, 4) → (N, 3): the body z axis in world coordinates, R·z."""
-    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, dtype=float), -1, 0)
-    return np.stack([2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y)], axis=-1)
+    q = np.asarray(quat_wxyz, dtype=float)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3,))
+    out[..., 0] = 2.0 * (x * z + w * y)
+    out[..., 1] = 2.0 * (y * z - w * x)
+    out[..., 2] = 1.0 - 2.0 * (x * x + y * y)
+    return out
 
 
 def j2_inverse(euler_rad: np.ndarray) -> np.ndarray:
     """(N, 3) → (N, 3, 3): J2⁻¹ with ν2 = J2⁻¹·η̇2 (SPEC §1, the corrected J2)."""
     phi, theta = euler_rad[..., 0], euler_rad[..., 1]
     cf, sf, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-    one, zero = np.ones_like(phi), np.zeros_like(phi)
-    return np.stack(
-        [np.stack([one, zero, -st], -1), np.stack([zero, cf, sf * ct], -1), np.stack([zero, -sf, cf * ct], -1)],
-        axis=-2,
-    )
+    out = np.zeros(phi.shape + (3, 3))
+    out[..., 0, 0] = 1.0
+    out[..., 0, 2] = -st
+    out[..., 1, 1] = cf
+    out[..., 1, 2] = sf * ct
+    out[..., 2, 1] = -sf
+    out[..., 2, 2] = cf * ct
+    return out
 
 
 def j2(euler_rad: np.ndarray) -> np.ndarray:
@@ -91,7 +101,11 @@ def wrap_angle(angle_rad: np.ndarray) -> np.ndarray:
 def coriolis_regressor(nu: np.ndarray) -> np.ndarray:
     """f(ν2) = (q·r, p·r, p·q), paper (3)."""
     p, q, r = nu[..., 0], nu[..., 1], nu[..., 2]
-    return np.stack([q * r, p * r, p * q], axis=-1)
+    out = np.empty(nu.shape)
+    out[..., 0] = q * r
+    out[..., 1] = p * r
+    out[..., 2] = p * q
+    return out
 
 
 # ---------------------------------------------------------------------------- outer loop
@@ -118,10 +132,11 @@ def outer_loop(
     a = u_virtual + (drag_kt / mass_kg) * vel_m_s
     a[..., 2] += gravity_m_s2
     c, s = np.cos(yaw_d_rad), np.sin(yaw_d_rad)
-    norm = np.linalg.norm(a, axis=-1)
-    theta_d = np.arctan2(a[..., 0] * c + a[..., 1] * s, a[..., 2])
-    phi_d = np.arcsin(np.clip((a[..., 0] * s - a[..., 1] * c) / np.maximum(norm, 1e-12), -1.0, 1.0))
-    return a, np.stack([phi_d, theta_d], axis=-1), norm
+    norm = np.sqrt(np.einsum("...i,...i->...", a, a))
+    tilt = np.empty(a.shape[:-1] + (2,))
+    tilt[..., 1] = np.arctan2(a[..., 0] * c + a[..., 1] * s, a[..., 2])
+    tilt[..., 0] = np.arcsin(np.minimum(np.maximum((a[..., 0] * s - a[..., 1] * c) / np.maximum(norm, 1e-12), -1.0), 1.0))
+    return a, tilt, norm
 
 
 # ---------------------------------------------------------------------------- command filters
@@ -319,8 +334,8 @@ class AdaptiveController:
             self.w1_hat = self.w1_hat + k * dw1
             self.w2_hat = self.w2_hat + k * dw2
             if g.projection:
-                self.w1_hat = np.clip(self.w1_hat, -g.w1_bound, g.w1_bound)
-                self.w2_hat = np.clip(self.w2_hat, g.inertia_min_kg_m2, g.inertia_max_kg_m2)
+                self.w1_hat = np.minimum(np.maximum(self.w1_hat, -g.w1_bound), g.w1_bound)
+                self.w2_hat = np.minimum(np.maximum(self.w2_hat, g.inertia_min_kg_m2), g.inertia_max_kg_m2)
 
         # The filters see this update's commands and hold them over the coming period.
         self._angle_filter.advance(eta_d)

@@ -64,7 +64,7 @@ def _max_scale(base: np.ndarray, delta: np.ndarray, f_min: float, f_max: float) 
         upper = np.where(delta > 0.0, (f_max - base) / delta, np.inf)
         lower = np.where(delta < 0.0, (f_min - base) / delta, np.inf)
     k = np.minimum(upper, lower).min(axis=-1)
-    return np.clip(k, 0.0, 1.0)
+    return np.minimum(np.maximum(k, 0.0), 1.0)
 
 
 class Mixer:
@@ -115,7 +115,7 @@ class Mixer:
             return MixResult(thrust, self.wrench_of(thrust), no, ones, ones.copy(), no.copy())
         f_min, f_max = self.f_min_n, self.f_max_n
         u = wrench[:, 0]
-        u_clipped = np.clip(u, 4.0 * f_min, 4.0 * f_max)
+        u_clipped = np.minimum(np.maximum(u, 4.0 * f_min), 4.0 * f_max)
         base = u_clipped[:, None] * self.inverse[:, 0]
         d_rp = wrench[:, 1:2] * self.inverse[:, 1] + wrench[:, 2:3] * self.inverse[:, 2]
         k_rp = _max_scale(base, d_rp, f_min, f_max)
@@ -123,7 +123,7 @@ class Mixer:
         d_yaw = wrench[:, 3:4] * self.inverse[:, 3]
         k_yaw = _max_scale(base, d_yaw, f_min, f_max)
         # The clip only removes rounding: base + k·delta is inside the box by construction.
-        thrust = np.clip(base + k_yaw[:, None] * d_yaw, f_min, f_max)
+        thrust = np.minimum(np.maximum(base + k_yaw[:, None] * d_yaw, f_min), f_max)
         collective_clipped = u_clipped != u
         saturated = collective_clipped | (k_rp < 1.0) | (k_yaw < 1.0)
         return MixResult(thrust, self.wrench_of(thrust), collective_clipped, k_rp, k_yaw, saturated)

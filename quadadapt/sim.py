@@ -22,6 +22,7 @@ import numpy as np
 
 from .controller import AdaptiveController, j2_inverse, outer_loop, quat_from_euler_zyx
 from .scenario import Scenario
+from .trajectory import Reference
 from .vehicle import Vehicle, build_model, nominal_mixer
 
 # Logged per sample: name → width (1 = scalar column).
@@ -116,48 +117,138 @@ def initial_state(scenario: Scenario, rng: np.random.Generator) -> tuple[np.ndar
     return pos, vel, quat_from_euler_zyx(euler), nu, float(nominal.mass_kg * norm[0])
 
 
+class Recorder:
+    """Per-update bookkeeping for N flights flown side by side: the running sums a summary
+    needs (at the control rate) and the log (every ``decimation``-th update). A single flight is
+    N = 1, a batch is N > 1: the same code, so both give the same numbers."""
+
+    def __init__(self, n: int, n_updates: int, decimation: int, gains, true_w1: np.ndarray, true_diag: np.ndarray,
+                 columns: dict[str, int] | None = None) -> None:
+        self.n, self.decimation = n, decimation
+        self.gains = gains
+        self.true_w1, self.true_diag = np.atleast_2d(true_w1), np.atleast_2d(true_diag)
+        n_log = n_updates // decimation + 1
+        self.columns = LOG_COLUMNS if columns is None else columns
+        self.log = {k: np.full((n_log, n, w), np.nan) for k, w in self.columns.items()}
+        self.n_logged = np.zeros(n, dtype=int)
+        self.updates = np.zeros(n, dtype=int)
+        self.pos_err2 = np.zeros(n)
+        self.rate_err2 = np.zeros(n)
+        self.saturated = np.zeros(n, dtype=int)
+        self.max_thrust = np.full(n, -np.inf)
+
+    def record(self, k: int, t: float, pos, vel, quat, nu, ref: Reference, out, w1_used, w2_used, rotor_now,
+               active: np.ndarray | None = None) -> None:
+        """Update k (0-based) at time t; (N, ·) arrays; ``active`` masks flights still flying."""
+        rows = slice(None) if active is None else active
+        pos_err = ref.pos_m - pos
+        e = out.e_rad_s
+        self.pos_err2[rows] += np.einsum("ni,ni->n", pos_err, pos_err)[rows]
+        self.rate_err2[rows] += np.einsum("ni,ni->n", e, e)[rows]
+        self.saturated[rows] += out.mix.saturated[rows]
+        self.max_thrust[rows] = np.maximum(self.max_thrust, rotor_now.max(axis=1))[rows]
+        self.updates[rows] += 1
+        if k % self.decimation:
+            return
+        i = k // self.decimation
+        g = self.gains
+        dw1, dw2 = w1_used - self.true_w1, w2_used - self.true_diag
+        values = {
+            "t_s": np.full(self.n, t), "pos_m": pos, "vel_m_s": vel, "quat_wxyz": quat, "euler_rad": out.euler_rad,
+            "nu_rad_s": nu, "pos_d_m": ref.pos_m, "vel_d_m_s": ref.vel_m_s, "acc_d_m_s2": ref.acc_m_s2,
+            "eta_d_rad": out.eta_d_rad, "eta_d_filtered_rad": out.eta_d_filtered_rad, "nu_d_rad_s": out.nu_d_rad_s,
+            "nu_d_dot_rad_s2": out.nu_d_dot_rad_s2, "e_rad_s": e, "u_n": out.u_n, "tau_cmd_nm": out.tau_nm,
+            "wrench_achieved": out.mix.wrench_achieved, "thrust_cmd_n": out.thrust_n, "rotor_thrust_n": rotor_now,
+            "w1_hat": w1_used, "w2_hat_kg_m2": w2_used,
+            "lyapunov_v": 0.5 * np.einsum("ni,ni->n", e, e) + np.sum(dw1 * dw1 / (2 * g.gamma1), axis=1)
+            + np.sum(dw2**2 / (2 * g.gamma2 * self.true_diag), axis=1),
+            "saturated": out.mix.saturated, "adapting": out.adapting,
+        }
+        for name, width in self.columns.items():
+            value = np.broadcast_to(np.asarray(values[name], dtype=float).reshape(-1, width) if width > 1
+                                    else np.asarray(values[name], dtype=float).reshape(-1, 1), (self.n, width))
+            self.log[name][i, rows] = value[rows]
+        self.n_logged[rows] += 1
+
+    def flight_log(self, j: int) -> dict[str, np.ndarray]:
+        """The log of flight j, as (samples, width) columns (scalars as (samples,))."""
+        n = self.n_logged[j]
+        return {k: (v[:n, j, 0].copy() if v.shape[2] == 1 else v[:n, j].copy()) for k, v in self.log.items()}
+
+    def stats(self, j: int, final_position_error_m: float) -> dict[str, float]:
+        u = max(int(self.updates[j]), 1)
+        return {
+            "position_rmse_m": math.sqrt(self.pos_err2[j] / u),
+            "rate_error_rms_rad_s": math.sqrt(self.rate_err2[j] / u),
+            "saturated_fraction": self.saturated[j] / u,
+            "max_rotor_thrust_n": float(self.max_thrust[j]),
+            "position_error_final_m": final_position_error_m,
+        }
+
+
+def divergence_reason(sim, position_error_m: float, body_rate_rad_s: float, quat_wxyz: np.ndarray, finite: bool,
+                      bad_qacc: bool) -> str | None:
+    """Why a flight counts as diverged at this instant, or None (``sim`` is the scenario's
+    simulation section)."""
+    if bad_qacc:
+        return "MuJoCo reported bad accelerations (mjWARN_BADQACC)"
+    if not finite:
+        return "state is not finite"
+    if position_error_m > sim.max_position_error_m:
+        return f"position error {position_error_m:.3g} m exceeds simulation.max_position_error_m = {sim.max_position_error_m:g}"
+    if body_rate_rad_s > sim.max_body_rate_rad_s:
+        return f"body rate {body_rate_rad_s:.3g} rad/s exceeds simulation.max_body_rate_rad_s = {sim.max_body_rate_rad_s:g}"
+    _, x, y, _ = quat_wxyz
+    tilt = math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y)))))
+    if tilt > sim.max_tilt_deg:
+        return f"tilt {tilt:.1f} deg exceeds simulation.max_tilt_deg = {sim.max_tilt_deg:g}"
+    return None
+
+
+def make_controller(scenario: Scenario, vehicle: Vehicle) -> AdaptiveController:
+    """The scenario's controller for its vehicle (``fixed-true`` is given the truth)."""
+    nominal = scenario.nominal()
+    w1_0, w2_0 = scenario.initial_estimates()
+    if scenario.controller.variant == "fixed-true":
+        w1_0, w2_0 = vehicle.truth.w1, vehicle.truth.diag_kg_m2
+    return AdaptiveController(
+        scenario.gains(),
+        nominal_mixer(nominal, scenario.rotor_params()),
+        mass_kg=nominal.mass_kg,
+        drag_kt=nominal.drag_kt_n_s_m,
+        gravity_m_s2=nominal.gravity_m_s2,
+        dt_s=scenario.control_dt_s,
+        w1_initial=w1_0,
+        w2_initial_kg_m2=w2_0,
+    )
+
+
+def build_vehicle(scenario: Scenario) -> Vehicle:
+    sim = scenario.simulation
+    return build_model(scenario.nominal(), scenario.perturbation(), scenario.rotor_params(),
+                       timestep_s=sim.timestep_s, integrator=sim.integrator)
+
+
 class Flight:
     """Build everything a scenario describes; :meth:`run` flies it once."""
 
     def __init__(self, scenario: Scenario, rng: np.random.Generator | None = None) -> None:
         self.scenario = scenario
         self.rng = rng if rng is not None else np.random.default_rng(scenario.seed)
-        sim = scenario.simulation
-        nominal = scenario.nominal()
-        rotors = scenario.rotor_params()
-        self.vehicle = build_model(
-            nominal, scenario.perturbation(), rotors, timestep_s=sim.timestep_s, integrator=sim.integrator
-        )
+        self.vehicle = build_vehicle(scenario)
         self.model = self.vehicle.model
         self.data = self.vehicle.new_data(keyframe=None)
         self.trajectory = scenario.trajectory_fn()
         self.dt_s = scenario.control_dt_s
         self.steps_per_control = scenario.steps_per_control
-        self.n_updates = int(round(sim.duration_s / self.dt_s))
-        w1_0, w2_0 = scenario.initial_estimates()
-        if scenario.controller.variant == "fixed-true":
-            w1_0, w2_0 = self.vehicle.truth.w1, self.vehicle.truth.diag_kg_m2
-        self.controller = AdaptiveController(
-            scenario.gains(),
-            nominal_mixer(nominal, rotors),
-            mass_kg=nominal.mass_kg,
-            drag_kt=nominal.drag_kt_n_s_m,
-            gravity_m_s2=nominal.gravity_m_s2,
-            dt_s=self.dt_s,
-            w1_initial=w1_0,
-            w2_initial_kg_m2=w2_0,
-        )
-        self._w1_0, self._w2_0 = w1_0.copy(), w2_0.copy()
+        self.n_updates = int(round(scenario.simulation.duration_s / self.dt_s))
+        self.controller = make_controller(scenario, self.vehicle)
+        self._w1_0, self._w2_0 = self.controller.w1_hat[0].copy(), self.controller.w2_hat[0].copy()
         truth = self.vehicle.truth
-        self._true_w1, self._true_diag = truth.w1, truth.diag_kg_m2
         self._lagged = self.model.na > 0
-        self._decimation = scenario.controls_per_log
-        n_log = self.n_updates // self._decimation + 1
-        self.log = {k: np.full((n_log, w) if w > 1 else n_log, np.nan) for k, w in LOG_COLUMNS.items()}
-        self._n_logged = 0
+        self.recorder = Recorder(1, self.n_updates, scenario.controls_per_log, self.controller.gains, truth.w1, truth.diag_kg_m2)
         self._update_index = 0
         self._armed = False
-        self._sums = {"pos_err2": 0.0, "rate_err2": 0.0, "saturated": 0, "max_thrust": -math.inf}
         self._set_initial_state()
 
     # ------------------------------------------------------------------ set-up
@@ -166,9 +257,7 @@ class Flight:
         d = self.data
         d.qpos[0:3], d.qpos[3:7] = pos, quat
         d.qvel[0:3], d.qvel[3:6] = vel, nu
-        per_rotor = u0 / 4.0
-        if self.vehicle.max_thrust_n is not None:
-            per_rotor = min(max(per_rotor, 0.0), self.vehicle.max_thrust_n)
+        per_rotor = initial_rotor_thrust(u0, self.vehicle.max_thrust_n)
         d.ctrl[self.vehicle.rotor_ids] = per_rotor
         if self._lagged:
             d.act[:] = per_rotor  # the motors spin at the thrust the start asks for
@@ -191,54 +280,22 @@ class Flight:
         w1_used, w2_used = ctl.w1_hat, ctl.w2_hat
         out = ctl.update(pos, vel, quat, nu, ref.pos_m, ref.vel_m_s, ref.acc_m_s2, np.array([ref.yaw_rad]))
         self.vehicle.set_rotor_thrusts(d, out.thrust_n[0])
-        rotor_now = d.act[:4] if self._lagged else d.ctrl[self.vehicle.rotor_ids]
-
-        pos_err = ref.pos_m - pos[0]
-        sums = self._sums
-        sums["pos_err2"] += float(pos_err @ pos_err)
-        sums["rate_err2"] += float(out.e_rad_s[0] @ out.e_rad_s[0])
-        sums["saturated"] += int(out.mix.saturated[0])
-        sums["max_thrust"] = max(sums["max_thrust"], float(rotor_now.max()))
-
-        if self._update_index % self._decimation == 0:
-            i = self._n_logged
-            log = self.log
-            g = ctl.gains
-            e = out.e_rad_s[0]
-            dw1, dw2 = w1_used[0] - self._true_w1, w2_used[0] - self._true_diag
-            log["t_s"][i] = t
-            log["pos_m"][i], log["vel_m_s"][i], log["quat_wxyz"][i] = pos[0], vel[0], quat[0]
-            log["euler_rad"][i], log["nu_rad_s"][i] = out.euler_rad[0], nu[0]
-            log["pos_d_m"][i], log["vel_d_m_s"][i], log["acc_d_m_s2"][i] = ref.pos_m, ref.vel_m_s, ref.acc_m_s2
-            log["eta_d_rad"][i], log["eta_d_filtered_rad"][i] = out.eta_d_rad[0], out.eta_d_filtered_rad[0]
-            log["nu_d_rad_s"][i], log["nu_d_dot_rad_s2"][i] = out.nu_d_rad_s[0], out.nu_d_dot_rad_s2[0]
-            log["e_rad_s"][i], log["u_n"][i], log["tau_cmd_nm"][i] = e, out.u_n[0], out.tau_nm[0]
-            log["wrench_achieved"][i], log["thrust_cmd_n"][i] = out.mix.wrench_achieved[0], out.thrust_n[0]
-            log["rotor_thrust_n"][i] = rotor_now
-            log["w1_hat"][i], log["w2_hat_kg_m2"][i] = w1_used[0], w2_used[0]
-            log["lyapunov_v"][i] = 0.5 * e @ e + (dw1 @ dw1) / (2 * g.gamma1) + np.sum(dw2**2 / (2 * g.gamma2 * self._true_diag))
-            log["saturated"][i], log["adapting"][i] = out.mix.saturated[0], out.adapting[0]
-            self._n_logged += 1
+        rotor_now = (d.act[:4] if self._lagged else d.ctrl[self.vehicle.rotor_ids])[None]
+        self.recorder.record(self._update_index, t, pos, vel, quat, nu, ref, out, w1_used, w2_used, rotor_now)
         self._update_index += 1
 
     # ------------------------------------------------------------------ the loop
     def _divergence(self) -> str | None:
-        d, sim = self.data, self.scenario.simulation
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
-            return "MuJoCo reported bad accelerations (mjWARN_BADQACC)"
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            return "state is not finite"
-        err = float(np.linalg.norm(self.trajectory(d.time).pos_m - d.qpos[0:3]))
-        if err > sim.max_position_error_m:
-            return f"position error {err:.3g} m exceeds simulation.max_position_error_m = {sim.max_position_error_m:g}"
-        rate = float(np.linalg.norm(d.qvel[3:6]))
-        if rate > sim.max_body_rate_rad_s:
-            return f"body rate {rate:.3g} rad/s exceeds simulation.max_body_rate_rad_s = {sim.max_body_rate_rad_s:g}"
-        w, x, y, _ = d.qpos[3:7]
-        tilt = math.degrees(math.acos(max(-1.0, min(1.0, 1.0 - 2.0 * (x * x + y * y)))))
-        if tilt > sim.max_tilt_deg:
-            return f"tilt {tilt:.1f} deg exceeds simulation.max_tilt_deg = {sim.max_tilt_deg:g}"
-        return None
+        d = self.data
+        pos_err = self.trajectory(d.time).pos_m - d.qpos[0:3]
+        return divergence_reason(
+            self.scenario.simulation,
+            math.sqrt(float(pos_err @ pos_err)),
+            math.sqrt(float(d.qvel[3:6] @ d.qvel[3:6])),
+            d.qpos[3:7],
+            bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()),
+            d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0,
+        )
 
     def run(self, progress: Callable[[float], None] | None = None) -> FlightResult:
         """Fly the scenario to its duration or until it diverges."""
@@ -258,34 +315,32 @@ class Flight:
                 if progress is not None and k % 1000 == 0:
                     progress(data.time)
         wall = time.perf_counter() - start
-        n = self._n_logged
-        log = {k: v[:n].copy() for k, v in self.log.items()}
-        updates = self._update_index
-        sums = self._sums
-        stats = {
-            "position_rmse_m": math.sqrt(sums["pos_err2"] / max(updates, 1)),
-            "rate_error_rms_rad_s": math.sqrt(sums["rate_err2"] / max(updates, 1)),
-            "saturated_fraction": sums["saturated"] / max(updates, 1),
-            "max_rotor_thrust_n": sums["max_thrust"],
-            "position_error_final_m": float(np.linalg.norm(self.trajectory(data.time).pos_m - data.qpos[0:3])),
-        }
+        final_error = float(np.linalg.norm(self.trajectory(data.time).pos_m - data.qpos[0:3]))
         ctl = self.controller
         return FlightResult(
             scenario=self.scenario,
             vehicle=self.vehicle,
-            log=log,
+            log=self.recorder.flight_log(0),
             sim_time_s=float(data.time),
             wall_time_s=wall,
-            physics_steps=updates * self.steps_per_control,
-            control_updates=updates,
+            physics_steps=self._update_index * self.steps_per_control,
+            control_updates=self._update_index,
             w1_initial=self._w1_0,
             w2_initial_kg_m2=self._w2_0,
             w1_final=ctl.w1_hat[0].copy(),
             w2_final_kg_m2=ctl.w2_hat[0].copy(),
             diverged_reason=reason,
             diverged_at_s=at,
-            stats=stats,
+            stats=self.recorder.stats(0, final_error),
         )
+
+
+def initial_rotor_thrust(u0_n: float, max_thrust_n: float | None) -> float:
+    """Per-rotor thrust for a start at collective thrust u0 (N), within the rotors' range."""
+    per_rotor = u0_n / 4.0
+    if max_thrust_n is not None:
+        per_rotor = min(max(per_rotor, 0.0), max_thrust_n)
+    return per_rotor
 
 
 def fly(scenario: Scenario, rng: np.random.Generator | None = None) -> FlightResult:

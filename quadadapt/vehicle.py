@@ -294,7 +294,10 @@ def build_model(
     moments, iquat = _principal_axes(tensor)
     com = np.array(perturbation.com_offset_m)
 
-    spec = mujoco.MjSpec.from_file(str(SCENE_XML if scene else VEHICLE_XML))
+    path = SCENE_XML if scene else VEHICLE_XML
+    if not path.is_file():
+        raise ParameterError(f"vehicle: model file {path} not found; install quadadapt from its repository with pip install -e .")
+    spec = mujoco.MjSpec.from_file(str(path))
     spec.option.timestep = timestep_s
     spec.option.integrator = INTEGRATORS[integrator]
     spec.option.gravity = [0.0, 0.0, -nominal.gravity_m_s2]
