@@ -1,0 +1,245 @@
+"""Many flights at once on ``mujoco.batch``: one model, per-simulation inertia and mass, and the
+same vectorized controller between batch steps (a batch takes no Python callbacks).
+
+Per control period: read every simulation's state, run one controller update for all of them
+(the controller's leading axis), write the rotor commands, then step the still-flying
+simulations for one control period. That is the order of the single-flight callback loop, and
+the per-flight bookkeeping is the same :class:`~quadadapt.sim.Recorder`, so a flight in a batch
+gives the numbers it gives alone (tested to 1e-9).
+
+Flights in one batch must share everything that is one value for the whole batch: the nominal
+vehicle, rotors, simulation and logging settings, the command filters and the law's switches.
+They may differ in the true inertia (diagonal) and mass, the gains (kp, kd, k_eta, alpha, gamma1,
+gamma2, projection bounds), the initial estimates, the trajectory, the initial state and the seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from .controller import AdaptiveController, ControllerGains
+from .errors import ScenarioError
+from .scenario import Scenario, to_plain
+from .sim import FlightResult, Recorder, build_vehicle, divergence_reason, initial_rotor_thrust, initial_state
+from .trajectory import Reference
+from .vehicle import BODY, GroundTruth, Vehicle, check_inertia_tensor, nominal_mixer
+
+# The log columns a summary needs (offline fit, convergence times); full logs come from flying
+# a flight alone, which gives the same numbers.
+SUMMARY_COLUMNS = {"t_s": 1, "nu_rad_s": 3, "rotor_thrust_n": 4, "w2_hat_kg_m2": 3}
+
+_PER_FLIGHT = {
+    ("name",), ("description",), ("seed",), ("expect",), ("trajectory",), ("initial_state",),
+    ("vehicle", "perturbation", "inertia_scale"), ("vehicle", "perturbation", "inertia_kg_m2"),
+    ("vehicle", "perturbation", "mass_scale"), ("vehicle", "perturbation", "mass_kg"),
+    ("controller", "kp"), ("controller", "kd"), ("controller", "k_eta"), ("controller", "alpha"),
+    ("controller", "gamma1"), ("controller", "gamma2"), ("controller", "initial_estimate"),
+    ("controller", "projection", "inertia_min_scale"), ("controller", "projection", "inertia_max_scale"),
+    ("controller", "projection", "w1_bound"),
+}
+
+
+def _shared_part(plain: dict, prefix: tuple = ()) -> dict:
+    out = {}
+    for key, value in plain.items():
+        path = (*prefix, key)
+        if path in _PER_FLIGHT:
+            continue
+        out[key] = _shared_part(value, path) if isinstance(value, dict) else value
+    return out
+
+
+def check_batchable(scenarios: list[Scenario]) -> None:
+    """Raise ScenarioError naming the first field that differs where a batch needs one value."""
+    reference = _shared_part(to_plain(scenarios[0]))
+    for i, s in enumerate(scenarios[1:], start=1):
+        other = _shared_part(to_plain(s))
+        if other != reference:
+            field = _first_difference(reference, other)
+            raise ScenarioError(f"sweep: flight {i} differs from flight 0 in {field}, which one batch must share")
+
+
+def _first_difference(a, b, prefix: str = "") -> str:
+    for key in a:
+        if isinstance(a[key], dict):
+            found = _first_difference(a[key], b[key], f"{prefix}{key}.")
+            if found:
+                return found
+        elif a[key] != b[key]:
+            return f"{prefix}{key}"
+    return ""
+
+
+def _stack_gains(gains: list[ControllerGains]) -> ControllerGains:
+    """One ControllerGains whose per-flight fields are (N, ·) arrays."""
+    def col(name):
+        return np.array([np.broadcast_to(getattr(g, name), (3,)) for g in gains], dtype=float)
+
+    def scalar(name):
+        return np.array([[getattr(g, name)] for g in gains], dtype=float)
+
+    return dataclasses.replace(
+        gains[0], kp=col("kp"), kd=col("kd"), k_eta=col("k_eta"), alpha=scalar("alpha"), gamma1=scalar("gamma1"),
+        gamma2=scalar("gamma2"), inertia_min_kg_m2=col("inertia_min_kg_m2"), inertia_max_kg_m2=col("inertia_max_kg_m2"),
+        w1_bound=scalar("w1_bound"),
+    )
+
+
+class BatchFlight:
+    """Fly a list of compatible scenarios together on one ``mujoco.batch.Batch``."""
+
+    def __init__(self, scenarios: list[Scenario], nthread: int = 1) -> None:
+        if not scenarios:
+            raise ScenarioError("sweep: no flights")
+        check_batchable(scenarios)
+        for i, s in enumerate(scenarios):
+            if any(s.vehicle.perturbation.products_kg_m2) or any(s.vehicle.perturbation.com_offset_m):
+                raise ScenarioError(f"sweep: flight {i}: products of inertia and CoM offsets are not batched; fly it alone")
+        self.scenarios = scenarios
+        n = self.n = len(scenarios)
+        base = scenarios[0]
+        self.base_vehicle = build_vehicle(base)
+        model = self.base_vehicle.model
+        self.batch = mujoco.batch.Batch(model, n, nthread)
+        nominal = base.nominal()
+        tensors = []
+        for i, s in enumerate(scenarios):
+            tensor = s.perturbation().inertia_tensor(nominal)
+            try:
+                check_inertia_tensor(tensor, "vehicle.perturbation.inertia_kg_m2")
+            except ValueError as exc:
+                raise ScenarioError(f"sweep: flight {i}: {exc}") from None
+            tensors.append(tensor)
+        body = self.batch.body(BODY)
+        body.inertia = np.array([np.diag(t) for t in tensors])
+        body.mass = np.array([[s.perturbation().mass(nominal)] for s in scenarios])
+        self.batch.set_const()  # without it the dynamics keep the base model's inertia
+        self.vehicles = []
+        for i in range(n):
+            m = self.batch.get_model(i)
+            v = self.base_vehicle
+            self.vehicles.append(Vehicle(v.spec, m, v.nominal, v.rotors, GroundTruth.from_model(m), v.rotor_ids, v.max_thrust_n))
+
+        w1_0, w2_0 = [], []
+        for s, v in zip(scenarios, self.vehicles):
+            if s.controller.variant == "fixed-true":
+                a, b = v.truth.w1, v.truth.diag_kg_m2
+            else:
+                a, b = s.initial_estimates()
+            w1_0.append(a)
+            w2_0.append(b)
+        self.controller = AdaptiveController(
+            _stack_gains([s.gains() for s in scenarios]),
+            nominal_mixer(nominal, base.rotor_params()),
+            mass_kg=nominal.mass_kg, drag_kt=nominal.drag_kt_n_s_m, gravity_m_s2=nominal.gravity_m_s2,
+            dt_s=base.control_dt_s, w1_initial=np.array(w1_0), w2_initial_kg_m2=np.array(w2_0),
+        )
+        self._w1_0, self._w2_0 = np.array(w1_0), np.array(w2_0)
+        trajectories = [s.trajectory_fn() for s in scenarios]
+        self._unique = list(dict.fromkeys(trajectories))
+        self._traj_index = np.array([self._unique.index(t) for t in trajectories])
+        self.n_updates = int(round(base.simulation.duration_s / base.control_dt_s))
+        self.recorder = Recorder(n, self.n_updates, base.controls_per_log, self.controller.gains,
+                                 np.array([v.truth.w1 for v in self.vehicles]),
+                                 np.array([v.truth.diag_kg_m2 for v in self.vehicles]), SUMMARY_COLUMNS)
+        self._set_initial_states()
+
+    def _set_initial_states(self) -> None:
+        b, n = self.batch, self.n
+        qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
+        lagged = self.base_vehicle.model.na > 0
+        rotor_ids = self.base_vehicle.rotor_ids
+        quats, nus, yaws = np.zeros((n, 4)), np.zeros((n, 3)), np.zeros(n)
+        for i, s in enumerate(self.scenarios):
+            pos, vel, quat, nu, u0 = initial_state(s, np.random.default_rng(s.seed))
+            qpos[i, 0:3], qpos[i, 3:7], qvel[i, 0:3], qvel[i, 3:6] = pos, quat, vel, nu
+            per_rotor = initial_rotor_thrust(u0, self.base_vehicle.max_thrust_n)
+            ctrl[i, :] = 0.0
+            ctrl[i, rotor_ids] = per_rotor
+            if lagged:
+                b.bind("act")[i, :] = per_rotor
+            quats[i], nus[i], yaws[i] = quat, nu, s.trajectory_fn()(0.0).yaw_rad
+        self.controller.reset(quats, nus, yaws)
+
+    def _reference(self, t: float) -> Reference:
+        samples = [traj(t) for traj in self._unique]
+        idx = self._traj_index
+
+        def take(name):
+            return np.array([getattr(r, name) for r in samples])[idx]
+
+        return Reference(take("pos_m"), take("vel_m_s"), take("acc_m_s2"), take("yaw_rad"), take("yaw_rate_rad_s"))
+
+    def run(self, progress: Callable[[int], None] | None = None) -> list[FlightResult]:
+        """Fly all flights; ``progress(k)`` is called every 100 control periods."""
+        b, n = self.batch, self.n
+        base = self.scenarios[0]
+        sim = base.simulation
+        qpos, qvel, ctrl, clock = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("time")
+        act = b.bind("act") if self.base_vehicle.model.na > 0 else None
+        rotor_ids = self.base_vehicle.rotor_ids
+        f_max = self.base_vehicle.max_thrust_n
+        steps = base.steps_per_control
+        active = np.ones(n, dtype=bool)
+        reasons: list[str | None] = [None] * n
+        at = np.full(n, np.nan)
+        updates = np.zeros(n, dtype=int)
+        start = time.perf_counter()
+        bad_qacc = mujoco.mjtWarning.mjWARN_BADQACC
+        with np.errstate(all="ignore"):  # flights that diverged keep being updated, unused
+            for k in range(self.n_updates):
+                ids = np.flatnonzero(active)
+                if len(ids) == 0:
+                    break
+                t = float(clock[ids[0]])
+                ref = self._reference(t)
+                pos, quat, vel, nu = qpos[:, 0:3].copy(), qpos[:, 3:7].copy(), qvel[:, 0:3].copy(), qvel[:, 3:6].copy()
+                ctl = self.controller
+                w1_used, w2_used = ctl.w1_hat, ctl.w2_hat
+                out = ctl.update(pos, vel, quat, nu, ref.pos_m, ref.vel_m_s, ref.acc_m_s2, ref.yaw_rad)
+                thrust = out.thrust_n if f_max is None else np.minimum(np.maximum(out.thrust_n, 0.0), f_max)
+                ctrl[ids[:, None], rotor_ids] = thrust[ids]
+                rotor_now = act[:, :4] if act is not None else ctrl[:, rotor_ids]
+                self.recorder.record(k, t, pos, vel, quat, nu, ref, out, w1_used, w2_used, rotor_now.copy(), active)
+                updates[ids] += 1
+                b.step(ids, nstep=steps)
+                # The single flight's divergence test, vectorized, at the end of the period.
+                t_end = float(clock[ids[0]])
+                ref_end = self._reference(t_end)
+                err = np.sqrt(np.einsum("ni,ni->n", ref_end.pos_m - qpos[:, 0:3], ref_end.pos_m - qpos[:, 0:3]))
+                rate = np.sqrt(np.einsum("ni,ni->n", qvel[:, 3:6], qvel[:, 3:6]))
+                x, y = qpos[:, 4], qpos[:, 5]
+                cos_tilt = 1.0 - 2.0 * (x * x + y * y)
+                finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+                bad = b.warning[:, bad_qacc, 0] > 0
+                suspect = active & (~finite | bad | ~(err <= sim.max_position_error_m) | ~(rate <= sim.max_body_rate_rad_s)
+                                    | ~(cos_tilt >= math.cos(math.radians(sim.max_tilt_deg)) - 1e-12))
+                for i in np.flatnonzero(suspect):
+                    reason = divergence_reason(sim, float(err[i]), float(rate[i]), qpos[i, 3:7], bool(finite[i]), bool(bad[i]))
+                    if reason is not None:
+                        reasons[i], at[i], active[i] = reason, t_end, False
+                if progress is not None and k % 100 == 0:
+                    progress(k)
+        wall = time.perf_counter() - start
+        results = []
+        final_ref = None
+        for i, s in enumerate(self.scenarios):
+            t_i = float(clock[i])
+            final_ref = self._unique[self._traj_index[i]](t_i)
+            final_error = float(np.linalg.norm(final_ref.pos_m - qpos[i, 0:3]))
+            results.append(FlightResult(
+                scenario=s, vehicle=self.vehicles[i], log=self.recorder.flight_log(i), sim_time_s=t_i, wall_time_s=wall,
+                physics_steps=int(updates[i]) * steps, control_updates=int(updates[i]),
+                w1_initial=self._w1_0[i], w2_initial_kg_m2=self._w2_0[i],
+                w1_final=self.controller.w1_hat[i].copy(), w2_final_kg_m2=self.controller.w2_hat[i].copy(),
+                diverged_reason=reasons[i], diverged_at_s=None if math.isnan(at[i]) else float(at[i]),
+                stats=self.recorder.stats(i, final_error),
+            ))
+        return results
