@@ -96,6 +96,7 @@ class BatchFlight:
     """Fly a list of compatible scenarios together on one ``mujoco.batch.Batch``."""
 
     def __init__(self, scenarios: list[Scenario], nthread: int = 1) -> None:
+        """``nthread``: threads of the batch (results are bit-identical at any count)."""
         if not scenarios:
             raise ScenarioError("sweep: no flights")
         check_batchable(scenarios)
@@ -171,6 +172,10 @@ class BatchFlight:
     def _reference(self, t: float) -> Reference:
         samples = [traj(t) for traj in self._unique]
         idx = self._traj_index
+        if len(samples) == 1:  # every flight on one trajectory: broadcast, no gather
+            r = samples[0]
+            return Reference(np.broadcast_to(r.pos_m, (self.n, 3)), np.broadcast_to(r.vel_m_s, (self.n, 3)),
+                             np.broadcast_to(r.acc_m_s2, (self.n, 3)), np.full(self.n, r.yaw_rad), np.full(self.n, r.yaw_rate_rad_s))
 
         def take(name):
             return np.array([getattr(r, name) for r in samples])[idx]
@@ -193,13 +198,16 @@ class BatchFlight:
         updates = np.zeros(n, dtype=int)
         start = time.perf_counter()
         bad_qacc = mujoco.mjtWarning.mjWARN_BADQACC
+        ref_end: Reference | None = None
+        ref_end_t = math.nan
         with np.errstate(all="ignore"):  # flights that diverged keep being updated, unused
             for k in range(self.n_updates):
                 ids = np.flatnonzero(active)
                 if len(ids) == 0:
                     break
                 t = float(clock[ids[0]])
-                ref = self._reference(t)
+                # The previous period's end is this one's start: same time, same reference.
+                ref = ref_end if ref_end is not None and ref_end_t == t else self._reference(t)
                 pos, quat, vel, nu = qpos[:, 0:3].copy(), qpos[:, 3:7].copy(), qvel[:, 0:3].copy(), qvel[:, 3:6].copy()
                 ctl = self.controller
                 w1_used, w2_used = ctl.w1_hat, ctl.w2_hat
@@ -212,7 +220,7 @@ class BatchFlight:
                 b.step(ids, nstep=steps)
                 # The single flight's divergence test, vectorized, at the end of the period.
                 t_end = float(clock[ids[0]])
-                ref_end = self._reference(t_end)
+                ref_end, ref_end_t = self._reference(t_end), t_end
                 err = np.sqrt(np.einsum("ni,ni->n", ref_end.pos_m - qpos[:, 0:3], ref_end.pos_m - qpos[:, 0:3]))
                 rate = np.sqrt(np.einsum("ni,ni->n", qvel[:, 3:6], qvel[:, 3:6]))
                 x, y = qpos[:, 4], qpos[:, 5]

@@ -74,6 +74,52 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from .bench import format_bench, run_bench, write_bench
+    from .scenario import load_scenario
+
+    paths = args.scenarios or sorted(str(p) for p in (Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
+    scenarios = [load_scenario(p) for p in paths]
+    report = run_bench(scenarios, args.duration)
+    print(format_bench(report))
+    write_bench(report, args.json)
+    print(f"written: {args.json}")
+    return EXIT_OK
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .runner import run_scenario
+    from .scenario import parse_scenario
+    from .sweep import Sweep, dask_client, run_sweep
+
+    sweep = Sweep(args.sweep)
+    out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
+    distributed = args.scheduler is not None or args.workers is not None
+    print(f"sweep {sweep.name}: {len(sweep.flights)} flights in {len(sweep.chunks())} chunks of up to {sweep.chunk_size}"
+          + (" on Dask" if distributed else ""), flush=True)
+    client = dask_client(args.scheduler, args.workers) if distributed else None
+    try:
+        info = run_sweep(sweep, out, client=client)
+    finally:
+        if client is not None:
+            cluster = getattr(client, "cluster", None)
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    print(f"{info['flights']} flights in {info['wall_time_s']:.1f} s wall; statuses {info['statuses']}")
+    print(f"throughput {info['sim_steps_per_s'] / 1e6:.3f} M sim-steps/s; engine batch alone "
+          f"{info['engine_sim_steps_per_s'] / 1e6:.3f} M sim-steps/s ({info['engine_sim_steps_per_s_one_call_per_control_period'] / 1e6:.3f} "
+          f"stepped one control period per call); fraction {100 * info['fraction_of_engine_throughput']:.0f} %, "
+          f"{info['threads']} batch thread(s)")
+    for i in args.full_logs:
+        if not 0 <= i < len(sweep.flights):
+            raise QuadadaptError(f"--full-logs: no flight {i} (the sweep has {len(sweep.flights)})")
+        run_scenario(parse_scenario(sweep.flights[i]), out / "flights" / f"{i:05d}")
+        print(f"full log of flight {i}: {out / 'flights' / f'{i:05d}'}")
+    print(f"results: {out / 'results.csv'}")
+    return EXIT_OK
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
@@ -110,6 +156,20 @@ def build_parser() -> argparse.ArgumentParser:
     figures = sub.add_parser("figures", help="PNG figures (the paper's Figs. 1-8 and the inertia) from a run folder")
     figures.add_argument("run", metavar="RUN_DIR")
     figures.set_defaults(func=_cmd_figures)
+    bench = sub.add_parser("bench", help="closed-loop cost against plain MuJoCo stepping")
+    bench.add_argument("scenarios", nargs="*", help="scenario files (default: every shipped scenario)")
+    bench.add_argument("--duration", type=float, help="fly each for this many seconds instead of its own duration")
+    bench.add_argument("--json", default="bench.json", help="where to write the numbers (default bench.json)")
+    bench.set_defaults(func=_cmd_bench)
+    sweep = sub.add_parser("sweep", help="a campaign of flights on mujoco.batch, locally or on Dask")
+    sweep.add_argument("sweep", help="sweep YAML file")
+    sweep.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", help="address of a Dask scheduler")
+    where.add_argument("--workers", type=int, help="start a local Dask cluster of N worker processes")
+    sweep.add_argument("--full-logs", type=lambda v: [int(x) for x in v.split(",") if x], default=[],
+                       help="comma-separated flight numbers to also fly alone with a full run folder")
+    sweep.set_defaults(func=_cmd_sweep)
     validate = sub.add_parser("validate", help="check scenario files without flying them")
     validate.add_argument("scenarios", nargs="+")
     validate.set_defaults(func=_cmd_validate)

@@ -1,0 +1,343 @@
+"""``quadadapt sweep SWEEP.yaml``: a campaign of flights, batched on ``mujoco.batch``.
+
+A sweep file names a base scenario, overrides applied to every flight, and what varies: a grid
+(every combination) and/or random draws from a generator seeded in the file. Each flight is a
+complete scenario, validated like any other. Flights are flown in chunks of ``chunk_size``, one
+:class:`~quadadapt.batch.BatchFlight` per chunk, locally or as tasks on a Dask cluster; the
+results are the same either way. Output folder::
+
+    results.csv               one row per flight: its parameters and summary numbers
+    flights/NNNNN/summary.json, scenario.yaml   per flight (feeds ``quadadapt compare``)
+    sweep.json                wall time, throughput, and the engine's batch throughput
+
+Memory stays bounded: a chunk keeps only the log columns its summaries need; a flight's full
+log comes from flying its ``scenario.yaml`` alone (``--full-logs``), which gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import difflib
+import itertools
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import mujoco
+import mujoco.batch
+import numpy as np
+import yaml
+
+from .errors import ScenarioError
+from .scenario import dump_scenario, parse_scenario
+
+SWEEP_KEYS = ("name", "description", "base", "overrides", "grid", "random", "chunk_size", "threads")
+RANDOM_KEYS = ("count", "seed", "vary")
+DISTRIBUTIONS = ("uniform", "integers", "choice")
+
+
+def _fail(path: str, message: str) -> ScenarioError:
+    return ScenarioError(f"{path}: {message}")
+
+
+def _check_keys(raw: dict, known: tuple[str, ...], where: str) -> None:
+    for key in raw:
+        if key not in known:
+            hint = difflib.get_close_matches(str(key), known, n=1)
+            extra = f"; did you mean {hint[0]!r}?" if hint else f"; known keys: {', '.join(known)}"
+            raise _fail(f"{where}{key}", f"unknown key{extra}")
+
+
+def _set_path(raw: dict, dotted: str, value: Any) -> None:
+    node = raw
+    parts = dotted.split(".")
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise ScenarioError(f"sweep: {dotted}: {part} is not a section")
+    node[parts[-1]] = value
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in extra.items():
+        out[key] = _merge(out.get(key, {}), value) if isinstance(value, dict) and isinstance(out.get(key), dict) else copy.deepcopy(value)
+    return out
+
+
+def _draw(spec: Any, rng: np.random.Generator, where: str) -> Any:
+    if not isinstance(spec, dict) or len(spec) != 1:
+        raise _fail(where, f"expected one of {list(DISTRIBUTIONS)} with its parameters, got {spec!r}")
+    (kind, params), = spec.items()
+    if kind not in DISTRIBUTIONS:
+        hint = difflib.get_close_matches(str(kind), DISTRIBUTIONS, n=1)
+        raise _fail(where, f"unknown distribution {kind!r}" + (f"; did you mean {hint[0]!r}?" if hint else ""))
+    if kind == "choice":
+        if not isinstance(params, list) or not params:
+            raise _fail(f"{where}.choice", "expected a non-empty list")
+        return copy.deepcopy(params[int(rng.integers(len(params)))])
+    if not isinstance(params, dict) or set(params) != {"low", "high"}:
+        raise _fail(f"{where}.{kind}", "expected {low: ..., high: ...}")
+    low, high = np.asarray(params["low"], dtype=float), np.asarray(params["high"], dtype=float)
+    if low.shape != high.shape or np.any(high < low):
+        raise _fail(f"{where}.{kind}", f"need low <= high of the same shape, got {params['low']} and {params['high']}")
+    if kind == "integers":
+        value = np.asarray(rng.integers(low.astype(int), high.astype(int) + 1))
+        return value.tolist() if value.ndim else int(value)
+    value = np.asarray(rng.uniform(low, high))
+    return value.tolist() if value.ndim else float(value)
+
+
+class Sweep:
+    """A parsed sweep: the flights' raw scenarios (each already validated) and their varied
+    parameters."""
+
+    def __init__(self, path: str | Path) -> None:
+        path = Path(path)
+        if not path.is_file():
+            raise ScenarioError(f"{path}: no such sweep file")
+        try:
+            raw = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ScenarioError(f"{path}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+        try:
+            self._parse(raw, path)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{path}: {exc}") from None
+
+    def _parse(self, raw: Any, path: Path) -> None:
+        if not isinstance(raw, dict):
+            raise ScenarioError("expected a mapping")
+        _check_keys(raw, SWEEP_KEYS, "")
+        if "base" not in raw:
+            raise _fail("base", "missing: the scenario file every flight starts from")
+        base_path = (path.parent / str(raw["base"])).resolve()
+        if not base_path.is_file():
+            raise _fail("base", f"no such scenario file {base_path}")
+        base = yaml.safe_load(base_path.read_text()) or {}
+        base.setdefault("name", base_path.stem)
+        overrides = raw.get("overrides") or {}
+        if not isinstance(overrides, dict):
+            raise _fail("overrides", "expected a mapping")
+        self.name = str(raw.get("name", path.stem))
+        self.chunk_size = raw.get("chunk_size", 250)
+        if not isinstance(self.chunk_size, int) or isinstance(self.chunk_size, bool) or self.chunk_size < 1:
+            raise _fail("chunk_size", f"expected a positive integer, got {self.chunk_size!r}")
+        self.threads = raw.get("threads", 1)
+        if not isinstance(self.threads, int) or isinstance(self.threads, bool) or self.threads < 1:
+            raise _fail("threads", f"expected a positive integer, got {self.threads!r}")
+        base = _merge(base, overrides)
+
+        grid = raw.get("grid") or {}
+        if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
+            raise _fail("grid", "expected a mapping of dotted scenario keys to non-empty lists of values")
+        combos = [dict(zip(grid, values)) for values in itertools.product(*grid.values())] or [{}]
+
+        draws: list[dict] = [{}]
+        random_spec = raw.get("random")
+        if random_spec is not None:
+            if not isinstance(random_spec, dict):
+                raise _fail("random", "expected a mapping")
+            _check_keys(random_spec, RANDOM_KEYS, "random.")
+            count, seed = random_spec.get("count"), random_spec.get("seed", 0)
+            if not isinstance(count, int) or isinstance(count, bool) or count < 1:
+                raise _fail("random.count", f"expected a positive integer, got {count!r}")
+            if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+                raise _fail("random.seed", f"expected a non-negative integer, got {seed!r}")
+            vary = random_spec.get("vary") or {}
+            if not isinstance(vary, dict) or not vary:
+                raise _fail("random.vary", "expected a mapping of dotted scenario keys to distributions")
+            rng = np.random.default_rng(seed)
+            draws = [{k: _draw(spec, rng, f"random.vary.{k}") for k, spec in vary.items()} for _ in range(count)]
+
+        self.flights: list[dict] = []
+        self.parameters: list[dict] = []
+        for combo in combos:
+            for draw in draws:
+                params = {**combo, **draw}
+                flight = copy.deepcopy(base)
+                for key, value in params.items():
+                    _set_path(flight, key, value)
+                index = len(self.flights)
+                flight["name"] = f"{base['name']}-{index:05d}"
+                try:
+                    parse_scenario(flight, source=f"flight {index}")
+                except ScenarioError as exc:
+                    raise ScenarioError(f"{exc} (parameters {params})") from None
+                self.flights.append(flight)
+                self.parameters.append(params)
+
+    def chunks(self) -> list[list[int]]:
+        ids = list(range(len(self.flights)))
+        return [ids[i : i + self.chunk_size] for i in range(0, len(ids), self.chunk_size)]
+
+
+def run_chunk(flights: list[dict], threads: int = 1) -> dict[str, Any]:
+    """Fly one chunk of raw scenarios as one batch; returns their summaries and counts. Runs in
+    this process or on a Dask worker: it takes and returns plain data."""
+    from .batch import BatchFlight
+    from .summary import build_summary
+
+    scenarios = [parse_scenario(f, source=f["name"]) for f in flights]
+    start = time.perf_counter()
+    results = BatchFlight(scenarios, nthread=threads).run()
+    wall = time.perf_counter() - start
+    summaries = [build_summary(r) for r in results]
+    return {"summaries": summaries, "wall_s": wall, "physics_steps": int(sum(r.physics_steps for r in results))}
+
+
+def engine_batch_rate(flight: dict, nsim: int, nstep: int, threads: int = 1, steps_per_call: int | None = None) -> float:
+    """Sim-steps per second of ``mujoco.batch`` alone on the flights' model, constant controls:
+    ``nstep`` steps in one call, or in calls of ``steps_per_call`` (what any controller in the loop
+    must do: one call per control period)."""
+    from .sim import build_vehicle
+
+    scenario = parse_scenario(flight, source=flight["name"])
+    vehicle = build_vehicle(scenario)
+    batch = mujoco.batch.Batch(vehicle.model, nsim, threads)
+    batch.bind("ctrl")[:, vehicle.rotor_ids] = vehicle.nominal.hover_thrust_per_rotor_n
+    batch.bind("qpos")[:, 2] = 1.0
+    batch.bind("qpos")[:, 3] = 1.0
+    start = time.perf_counter()
+    if steps_per_call is None:
+        batch.step(nstep=nstep)
+    else:
+        for _ in range(max(1, nstep // steps_per_call)):
+            batch.step(nstep=steps_per_call)
+        nstep = max(1, nstep // steps_per_call) * steps_per_call
+    return nsim * nstep / (time.perf_counter() - start)
+
+
+def _flat(prefix: str, value: Any) -> dict[str, Any]:
+    if isinstance(value, list):
+        return {f"{prefix}[{i}]": v for i, v in enumerate(value)}
+    return {prefix: value}
+
+
+def _row(index: int, params: dict, s: dict) -> dict[str, Any]:
+    row: dict[str, Any] = {"flight": index, "name": s["scenario"]}
+    for key, value in params.items():
+        row.update(_flat(key, value))
+    row["status"] = s["status"]
+    row["diverged_at_s"] = s["diverged_at_s"]
+    for name in ("inertia_true_kg_m2", "inertia_final_estimate_kg_m2", "inertia_error_pct", "offline_inertia_error_pct",
+                 "time_within_2pct_s"):
+        for axis, v in zip("xyz", s[name]):
+            row[f"{name}_{axis}"] = v
+    for name in ("position_rmse_m", "rate_error_rms_rad_s", "position_error_final_m", "saturated_fraction", "max_rotor_thrust_n"):
+        row[name] = s[name]
+    row["not_excited"] = "".join(s["excitation"]["not_excited"])
+    return row
+
+
+def _progress_bar(done: int, total: int, started: float) -> None:
+    width = 30
+    filled = int(width * done / max(total, 1))
+    elapsed = time.perf_counter() - started
+    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} flights  {elapsed:6.1f} s")
+    if done >= total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def run_sweep(
+    sweep: Sweep,
+    out_dir: str | Path,
+    *,
+    client=None,
+    progress: bool = True,
+    measure_engine: bool = True,
+) -> dict[str, Any]:
+    """Fly every flight of ``sweep``; write the output folder; return ``sweep.json``'s content.
+    With a Dask ``client`` each chunk is a task (retried if its worker is lost)."""
+    out = Path(out_dir)
+    (out / "flights").mkdir(parents=True, exist_ok=True)
+    chunks = sweep.chunks()
+    total = len(sweep.flights)
+    started = time.perf_counter()
+    summaries: list[dict | None] = [None] * total
+    done = 0
+    report: Callable[[int], None] = (lambda n: _progress_bar(n, total, started)) if progress else (lambda n: None)
+    payloads = [[sweep.flights[i] for i in ids] for ids in chunks]
+    chunk_walls, steps = [], 0
+    if client is None:
+        for ids, payload in zip(chunks, payloads):
+            result = run_chunk(payload, sweep.threads)
+            for i, s in zip(ids, result["summaries"]):
+                summaries[i] = s
+            chunk_walls.append(result["wall_s"])
+            steps += result["physics_steps"]
+            done += len(ids)
+            report(done)
+    else:
+        from distributed import as_completed
+
+        futures = client.map(run_chunk, payloads, [sweep.threads] * len(payloads), pure=False, retries=3)
+        where = {f.key: ids for f, ids in zip(futures, chunks)}
+        for future in as_completed(futures):
+            result = future.result()
+            ids = where[future.key]
+            for i, s in zip(ids, result["summaries"]):
+                summaries[i] = s
+            chunk_walls.append(result["wall_s"])
+            steps += result["physics_steps"]
+            done += len(ids)
+            report(done)
+    wall = time.perf_counter() - started
+
+    rows = []
+    for i, (flight, params, s) in enumerate(zip(sweep.flights, sweep.parameters, summaries)):
+        folder = out / "flights" / f"{i:05d}"
+        folder.mkdir(exist_ok=True)
+        s = dict(s)
+        s["wall_time_s"] = None  # a flight in a batch has no wall time of its own
+        (folder / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
+        (folder / "scenario.yaml").write_text(dump_scenario(parse_scenario(flight)))
+        rows.append(_row(i, params, s))
+    columns = list(dict.fromkeys(k for r in rows for k in r))
+    with open(out / "results.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns)
+        writer.writeheader()
+        writer.writerows(rows)
+
+    info: dict[str, Any] = {
+        "name": sweep.name,
+        "flights": total,
+        "chunks": len(chunks),
+        "chunk_size": sweep.chunk_size,
+        "wall_time_s": wall,
+        "flight_time_s": float(sum(chunk_walls)),
+        "physics_steps": steps,
+        "sim_steps_per_s": steps / max(sum(chunk_walls), 1e-12),
+        "statuses": {k: sum(1 for s in summaries if s["status"] == k) for k in ("ok", "expectations-failed", "diverged")},
+        "distributed": client is not None,
+    }
+    if measure_engine:
+        nsim = min(sweep.chunk_size, total)
+        nstep = max(1, min(1000, steps // max(total, 1)))
+        per_period = parse_scenario(sweep.flights[0]).steps_per_control
+        rate = engine_batch_rate(sweep.flights[0], nsim, nstep, sweep.threads)
+        rate_per_period = engine_batch_rate(sweep.flights[0], nsim, nstep, sweep.threads, per_period)
+        info["threads"] = sweep.threads
+        info["engine_sim_steps_per_s"] = rate
+        info["engine_sim_steps_per_s_one_call_per_control_period"] = rate_per_period
+        info["fraction_of_engine_throughput"] = info["sim_steps_per_s"] / rate
+    (out / "sweep.json").write_text(json.dumps(info, indent=2) + "\n")
+    return info
+
+
+def dask_client(scheduler: str | None, workers: int | None):
+    """A client for ``--scheduler ADDRESS`` or a local cluster of ``--workers N`` processes."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ScenarioError("sweep: Dask is not installed; pip install -e '.[dask]'") from None
+    if scheduler:
+        return Client(scheduler)
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None)
+    return Client(cluster)
+
