@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from .controller import AdaptiveController, j2_inverse, outer_loop, quat_from_euler_zyx
+from .controller_scalar import ScalarAdaptiveController
 from .scenario import Scenario
 from .trajectory import Reference
 from .vehicle import Vehicle, build_model, nominal_mixer
@@ -148,8 +149,23 @@ class Recorder:
         self.saturated[rows] += out.mix.saturated[rows]
         self.max_thrust[rows] = np.maximum(self.max_thrust, rotor_now.max(axis=1))[rows]
         self.updates[rows] += 1
-        if k % self.decimation:
-            return
+        if k % self.decimation == 0:
+            self.log_sample(k, t, pos, vel, quat, nu, ref, out, w1_used, w2_used, rotor_now, active)
+
+    def accumulate_one(self, pos_err2: float, rate_err2: float, saturated: bool, max_thrust: float) -> None:
+        """The running sums of :meth:`record` for a single flight (N = 1), in floats."""
+        self.pos_err2[0] += pos_err2
+        self.rate_err2[0] += rate_err2
+        self.saturated[0] += saturated
+        if max_thrust > self.max_thrust[0]:
+            self.max_thrust[0] = max_thrust
+        self.updates[0] += 1
+
+    def log_sample(self, k: int, t: float, pos, vel, quat, nu, ref: Reference, out, w1_used, w2_used, rotor_now,
+                   active: np.ndarray | None = None) -> None:
+        """Write log row k // decimation (k must be a multiple of the decimation)."""
+        rows = slice(None) if active is None else active
+        e = out.e_rad_s
         i = k // self.decimation
         g = self.gains
         dw1, dw2 = w1_used - self.true_w1, w2_used - self.true_diag
@@ -205,13 +221,15 @@ def divergence_reason(sim, position_error_m: float, body_rate_rad_s: float, quat
     return None
 
 
-def make_controller(scenario: Scenario, vehicle: Vehicle) -> AdaptiveController:
-    """The scenario's controller for its vehicle (``fixed-true`` is given the truth)."""
+def make_controller(scenario: Scenario, vehicle: Vehicle, scalar: bool = True):
+    """The scenario's controller for its vehicle (``fixed-true`` is given the truth): the
+    plain-float implementation for one flight, or the batched reference (``scalar=False``)."""
     nominal = scenario.nominal()
     w1_0, w2_0 = scenario.initial_estimates()
     if scenario.controller.variant == "fixed-true":
         w1_0, w2_0 = vehicle.truth.w1, vehicle.truth.diag_kg_m2
-    return AdaptiveController(
+    cls = ScalarAdaptiveController if scalar else AdaptiveController
+    return cls(
         scenario.gains(),
         nominal_mixer(nominal, scenario.rotor_params()),
         mass_kg=nominal.mass_kg,
@@ -232,7 +250,8 @@ def build_vehicle(scenario: Scenario) -> Vehicle:
 class Flight:
     """Build everything a scenario describes; :meth:`run` flies it once."""
 
-    def __init__(self, scenario: Scenario, rng: np.random.Generator | None = None) -> None:
+    def __init__(self, scenario: Scenario, rng: np.random.Generator | None = None, scalar_controller: bool = True) -> None:
+        """``scalar_controller=False`` runs the batched reference controller (same numbers, slower)."""
         self.scenario = scenario
         self.rng = rng if rng is not None else np.random.default_rng(scenario.seed)
         self.vehicle = build_vehicle(scenario)
@@ -242,7 +261,9 @@ class Flight:
         self.dt_s = scenario.control_dt_s
         self.steps_per_control = scenario.steps_per_control
         self.n_updates = int(round(scenario.simulation.duration_s / self.dt_s))
-        self.controller = make_controller(scenario, self.vehicle)
+        self.controller = make_controller(scenario, self.vehicle, scalar_controller)
+        self._scalar = scalar_controller
+        self._ref_t, self._ref = math.nan, None
         self._w1_0, self._w2_0 = self.controller.w1_hat[0].copy(), self.controller.w2_hat[0].copy()
         truth = self.vehicle.truth
         self._lagged = self.model.na > 0
@@ -271,29 +292,57 @@ class Flight:
         self._armed = False
         self._control_update(data)
 
+    def _reference(self, t: float) -> Reference:
+        # The divergence test at a period's end and the next update share one time: one sample.
+        if t != self._ref_t:
+            self._ref_t, self._ref = t, self.trajectory(t)
+        return self._ref
+
     def _control_update(self, d: mujoco.MjData) -> None:
         t = d.time
-        ref = self.trajectory(t)
-        pos, quat = d.qpos[0:3][None], d.qpos[3:7][None]
-        vel, nu = d.qvel[0:3][None], d.qvel[3:6][None]
+        ref = self._reference(t)
         ctl = self.controller
-        w1_used, w2_used = ctl.w1_hat, ctl.w2_hat
-        out = ctl.update(pos, vel, quat, nu, ref.pos_m, ref.vel_m_s, ref.acc_m_s2, np.array([ref.yaw_rad]))
-        self.vehicle.set_rotor_thrusts(d, out.thrust_n[0])
-        rotor_now = (d.act[:4] if self._lagged else d.ctrl[self.vehicle.rotor_ids])[None]
-        self.recorder.record(self._update_index, t, pos, vel, quat, nu, ref, out, w1_used, w2_used, rotor_now)
-        self._update_index += 1
+        k = self._update_index
+        if not self._scalar:
+            pos, quat = d.qpos[0:3][None], d.qpos[3:7][None]
+            vel, nu = d.qvel[0:3][None], d.qvel[3:6][None]
+            w1_used, w2_used = ctl.w1_hat, ctl.w2_hat
+            out = ctl.update(pos, vel, quat, nu, ref.pos_m, ref.vel_m_s, ref.acc_m_s2, np.array([ref.yaw_rad]))
+            self.vehicle.set_rotor_thrusts(d, out.thrust_n[0])
+            rotor_now = (d.act[:4] if self._lagged else d.ctrl[self.vehicle.rotor_ids])[None]
+            self.recorder.record(k, t, pos, vel, quat, nu, ref, out, w1_used, w2_used, rotor_now)
+            self._update_index += 1
+            return
+        qpos, qvel = d.qpos.tolist(), d.qvel.tolist()
+        pos_d = ref.pos_m.tolist()
+        w1_used, w2_used = ctl.w1_list, ctl.w2_list
+        step = ctl.step(qpos[0:3], qvel[0:3], qpos[3:7], qvel[3:6], pos_d, ref.vel_m_s.tolist(), ref.acc_m_s2.tolist(), ref.yaw_rad)
+        self.vehicle.set_rotor_thrusts(d, step.thrust_n)
+        rotor_now = d.act[:4].tolist() if self._lagged else d.ctrl[self.vehicle.rotor_ids].tolist()
+        ex, ey, ez = pos_d[0] - qpos[0], pos_d[1] - qpos[1], pos_d[2] - qpos[2]
+        e = step.e_rad_s
+        self.recorder.accumulate_one(ex * ex + ey * ey + ez * ez, e[0] * e[0] + e[1] * e[1] + e[2] * e[2], step.saturated, max(rotor_now))
+        if k % self.recorder.decimation == 0:
+            out = ctl.output(step)
+            self.recorder.log_sample(
+                k, t, np.array([qpos[0:3]]), np.array([qvel[0:3]]), np.array([qpos[3:7]]), np.array([qvel[3:6]]), ref, out,
+                np.array([w1_used]), np.array([w2_used]), np.array([rotor_now]),
+            )
+        self._update_index = k + 1
 
     # ------------------------------------------------------------------ the loop
     def _divergence(self) -> str | None:
         d = self.data
-        pos_err = self.trajectory(d.time).pos_m - d.qpos[0:3]
+        qpos, qvel = d.qpos.tolist(), d.qvel.tolist()
+        pos_d = self._reference(d.time).pos_m.tolist()
+        ex, ey, ez = pos_d[0] - qpos[0], pos_d[1] - qpos[1], pos_d[2] - qpos[2]
+        p, q, r = qvel[3:6]
         return divergence_reason(
             self.scenario.simulation,
-            math.sqrt(float(pos_err @ pos_err)),
-            math.sqrt(float(d.qvel[3:6] @ d.qvel[3:6])),
-            d.qpos[3:7],
-            bool(np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()),
+            math.sqrt(ex * ex + ey * ey + ez * ez),
+            math.sqrt(p * p + q * q + r * r),
+            qpos[3:7],
+            math.isfinite(sum(qpos) + sum(qvel)),
             d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0,
         )
 

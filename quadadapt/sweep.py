@@ -286,7 +286,7 @@ def run_sweep(
             steps += result["physics_steps"]
             done += len(ids)
             report(done)
-    wall = time.perf_counter() - started
+    flying_wall = time.perf_counter() - started
 
     rows = []
     for i, (flight, params, s) in enumerate(zip(sweep.flights, sweep.parameters, summaries)):
@@ -302,14 +302,16 @@ def run_sweep(
         writer = csv.DictWriter(fh, fieldnames=columns)
         writer.writeheader()
         writer.writerows(rows)
+    wall = time.perf_counter() - started
 
     info: dict[str, Any] = {
         "name": sweep.name,
         "flights": total,
         "chunks": len(chunks),
         "chunk_size": sweep.chunk_size,
-        "wall_time_s": wall,
-        "flight_time_s": float(sum(chunk_walls)),
+        "wall_time_s": wall,  # from the first flight to the last file written
+        "flying_wall_time_s": flying_wall,  # the chunks, with their summaries
+        "flight_time_s": float(sum(chunk_walls)),  # the batches alone (on Dask: summed over workers)
         "physics_steps": steps,
         "sim_steps_per_s": steps / max(sum(chunk_walls), 1e-12),
         "statuses": {k: sum(1 for s in summaries if s["status"] == k) for k in ("ok", "expectations-failed", "diverged")},

@@ -43,13 +43,13 @@ def test_exactly_one_controller_update_per_control_period(integrator, calls_per_
     scenario = _scenario(simulation={"integrator": integrator, "duration_s": 0.2})
     flight = Flight(scenario)
     update_times, callback_calls = [], [0]
-    inner_update = flight.controller.update
+    inner_step = flight.controller.step  # the single flight's per-update entry point
 
-    def counting_update(*args, **kwargs):
+    def counting_step(*args, **kwargs):
         update_times.append(flight.data.time)
-        return inner_update(*args, **kwargs)
+        return inner_step(*args, **kwargs)
 
-    flight.controller.update = counting_update
+    flight.controller.step = counting_step
     inner_callback = flight.__call__
 
     class Counting:
@@ -71,6 +71,17 @@ def test_exactly_one_controller_update_per_control_period(integrator, calls_per_
     steps = n_periods * scenario.steps_per_control
     assert result.physics_steps == steps
     assert callback_calls[0] == steps * calls_per_step
+
+
+def test_scalar_controller_matches_the_batched_reference():
+    """The single-flight controller (floats) and the batched one (numpy) fly the same flight."""
+    scenario = _scenario(rotors={"mode": "limited"}, simulation={"duration_s": 1.0}, initial_state={"random_body_rates_rad_s": 0.3})
+    fast = Flight(scenario, scalar_controller=True).run()
+    reference = Flight(scenario, scalar_controller=False).run()
+    for key in fast.log:
+        np.testing.assert_allclose(fast.log[key], reference.log[key], rtol=1e-10, atol=1e-12, err_msg=key)
+    np.testing.assert_allclose(fast.w2_final_kg_m2, reference.w2_final_kg_m2, rtol=1e-12)
+    assert fast.stats == pytest.approx(reference.stats, rel=1e-10)
 
 
 def test_control_callback_is_removed_even_on_error():
