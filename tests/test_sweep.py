@@ -154,3 +154,20 @@ def test_bench_prints_ratios(tmp_path, capsys):
     row = json.loads((tmp_path / "b.json").read_text())["results"][0]
     assert row["ratio_closed_loop_to_floor"] > 0 and row["real_time_factor"] > 0
     assert row["physics_steps"] == 1000
+
+
+@pytest.mark.slow
+def test_the_thousand_flight_campaign(tmp_path):
+    """The README's 1,000-flight sweep: every flight completes, nearly all identify within 5 %
+    in 10 s. (Its wall time is printed by the command, not asserted here.)"""
+    sweep = Sweep(Path(__file__).resolve().parent.parent / "sweeps" / "inertia-1000.yaml")
+    info = run_sweep(sweep, tmp_path, progress=False, measure_engine=False)
+    assert info["flights"] == 1000 and info["statuses"]["diverged"] == 0
+    assert info["statuses"]["ok"] >= 950
+
+
+def test_batch_threads_do_not_change_results(tiny):
+    one = run_chunk(tiny.flights[:2], threads=1)
+    two = run_chunk(tiny.flights[:2], threads=2)
+    for a, b in zip(one["summaries"], two["summaries"]):
+        assert _numbers(a) == _numbers(b)
