@@ -105,6 +105,12 @@ def _windowed_information(
     return np.cumsum(np.einsum("wri,wrj->wij", weighted, weighted), axis=0)
 
 
+def flight_regressor(log: dict[str, np.ndarray], model: mujoco.MjModel, com_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`regressor` of a flight log, with the torque its rotors produced."""
+    torque = rotor_torque_nm(model, np.asarray(com_m), log["rotor_thrust_n"])
+    return regressor(log["t_s"], log["nu_rad_s"], torque)
+
+
 def _std_pct(info: np.ndarray) -> np.ndarray:
     """Predicted relative standard deviations (…, 3), in %, from information matrices (…, 3, 3)."""
     out = np.full(info.shape[:-1], np.inf)
@@ -125,9 +131,8 @@ def offline_estimate(
     max_std_pct: float = MAX_STD_PCT,
 ) -> OfflineEstimate:
     """Least-squares inertia from a flight log (needs ``t_s``, ``nu_rad_s``, ``rotor_thrust_n``)."""
-    t, omega = log["t_s"], log["nu_rad_s"]
-    torque = rotor_torque_nm(model, np.asarray(com_m), log["rotor_thrust_n"])
-    phi, y = regressor(t, omega, torque)
+    t = log["t_s"]
+    phi, y = flight_regressor(log, model, com_m)
     nominal = np.asarray(nominal_inertia_kg_m2, dtype=float)
     diag, *_ = np.linalg.lstsq(phi[:, :3], y, rcond=None)
     residual = float(np.sqrt(np.mean((phi[:, :3] @ diag - y) ** 2))) if len(y) else math.nan
@@ -155,9 +160,8 @@ def excitation_over_time(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Excitation accumulated from t = 0, at the end of each window: (t (w,), predicted std %
     per axis (w, 3), smallest eigenvalue of the information matrix (w,))."""
-    t, omega = log["t_s"], log["nu_rad_s"]
-    torque = rotor_torque_nm(model, np.asarray(com_m), log["rotor_thrust_n"])
-    phi, _ = regressor(t, omega, torque)
+    t = log["t_s"]
+    phi, _ = flight_regressor(log, model, com_m)
     info = _windowed_information(t, phi[:, :3], np.asarray(nominal_inertia_kg_m2, dtype=float), gyro_noise_rad_s, window_s)
     t_end = t[0] + window_s * (np.arange(len(info)) + 1)
     return np.minimum(t_end, t[-1]), _std_pct(info), np.linalg.eigvalsh(info)[:, 0]

@@ -264,28 +264,20 @@ def run_sweep(
     payloads = [[sweep.flights[i] for i in ids] for ids in chunks]
     chunk_walls, steps = [], 0
     if client is None:
-        for ids, payload in zip(chunks, payloads):
-            result = run_chunk(payload, sweep.threads)
-            for i, s in zip(ids, result["summaries"]):
-                summaries[i] = s
-            chunk_walls.append(result["wall_s"])
-            steps += result["physics_steps"]
-            done += len(ids)
-            report(done)
+        completed = ((ids, run_chunk(payload, sweep.threads)) for ids, payload in zip(chunks, payloads))
     else:
         from distributed import as_completed
 
         futures = client.map(run_chunk, payloads, [sweep.threads] * len(payloads), pure=False, retries=3)
         where = {f.key: ids for f, ids in zip(futures, chunks)}
-        for future in as_completed(futures):
-            result = future.result()
-            ids = where[future.key]
-            for i, s in zip(ids, result["summaries"]):
-                summaries[i] = s
-            chunk_walls.append(result["wall_s"])
-            steps += result["physics_steps"]
-            done += len(ids)
-            report(done)
+        completed = ((where[f.key], f.result()) for f in as_completed(futures))
+    for ids, result in completed:
+        for i, s in zip(ids, result["summaries"]):
+            summaries[i] = s
+        chunk_walls.append(result["wall_s"])
+        steps += result["physics_steps"]
+        done += len(ids)
+        report(done)
     flying_wall = time.perf_counter() - started
 
     rows = []
