@@ -7,7 +7,6 @@ import json
 import matplotlib.image
 import mujoco
 import numpy as np
-import pytest
 
 from quadadapt import Perturbation, RotorParams, build_model
 from quadadapt.analysis import offline_estimate, time_inside_band
