@@ -7,6 +7,7 @@ Exit codes: 0 the scenario's expectations hold (or every file is valid), 1 they 
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
 import sys
@@ -183,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     except QuadadaptError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":

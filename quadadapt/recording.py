@@ -21,7 +21,7 @@ from .sim import FlightResult
 from .vehicle import BODY, ROTORS
 
 TIMELINE = "sim_time"
-THRUST_ARROW_M_PER_N = 0.05
+THRUST_ARROW_M_PER_N = 0.12
 AXES = ("x", "y", "z")
 RATES = ("p", "q", "r")
 ANGLES = ("phi", "theta", "psi")
@@ -73,7 +73,13 @@ def blueprint() -> rrb.Blueprint:
 
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial3DView(name="3D replay", origin="world"),
+            rrb.Spatial3DView(
+                name="3D replay",
+                origin="world",
+                # Follow the vehicle, like the MJCF scene's chase camera.
+                eye_controls=rrb.EyeControls3D(position=[-1.5, -1.5, 1.6], look_target=[0.0, 0.0, 1.0],
+                                               eye_up=[0.0, 0.0, 1.0], tracking_entity="world/vehicle"),
+            ),
             rrb.Tabs(
                 rrb.Grid(
                     plots("Inertia estimate vs true", "plots/inertia"),
@@ -124,7 +130,8 @@ def write_recording(result: FlightResult, path: str | Path, application_id: str 
     rotor_pos = model.site_pos[[model.site(r).id for r in ROTORS]]
     vectors = np.zeros((n * 4, 3))
     vectors[:, 2] = THRUST_ARROW_M_PER_N * log["rotor_thrust_n"].reshape(-1)
-    rec.log("world/vehicle/rotor_thrust", rr.Arrows3D(vectors=np.zeros((4, 3)), origins=rotor_pos, colors=[[255, 200, 0]] * 4), static=True)
+    # Static origins and style; the vectors are temporal (a static vectors component would hide them).
+    rec.log("world/vehicle/rotor_thrust", rr.Arrows3D.from_fields(origins=rotor_pos, colors=[[255, 200, 0]] * 4, radii=0.006), static=True)
     rec.send_columns(
         "world/vehicle/rotor_thrust",
         indexes=[times],

@@ -154,8 +154,12 @@ def test_recording_reads_back_with_inertia_estimates(tmp_path):
     scenario = _scenario(logging={"rerun": True, "rate_hz": 100})
     run_scenario(scenario, tmp_path)
     pieces: dict[str, list] = {}
+    arrows = {"static": set(), "temporal": set()}
     for chunk in RrdReader(str(tmp_path / "recording.rrd")).stream():
         path = str(chunk.entity_path)
+        if path == "/world/vehicle/rotor_thrust":
+            names = chunk.to_record_batch().schema.names
+            arrows["static" if chunk.is_static else "temporal"].update(n for n in names if n.startswith("Arrows3D:"))
         if not (path.startswith("/plots/inertia/") and path.endswith("/estimate")):
             continue
         batch = chunk.to_record_batch()
@@ -172,6 +176,8 @@ def test_recording_reads_back_with_inertia_estimates(tmp_path):
         v = np.concatenate([p[1] for p in parts])
         values[path] = v[np.argsort(t, kind="stable")]
     assert sorted(values) == ["/plots/inertia/Ix/estimate", "/plots/inertia/Iy/estimate", "/plots/inertia/Iz/estimate"]
+    # Thrust arrows move: their vectors are temporal, and no static vectors hide them.
+    assert "Arrows3D:vectors" in arrows["temporal"] and "Arrows3D:vectors" not in arrows["static"]
     with np.load(tmp_path / "flight.npz") as log:
         np.testing.assert_allclose(values["/plots/inertia/Ix/estimate"], log["w2_hat_kg_m2"][:, 0])
 
