@@ -27,7 +27,8 @@ import numpy as np
 from .controller import AdaptiveController, ControllerGains
 from .errors import ScenarioError
 from .scenario import Scenario, to_plain
-from .sim import FlightResult, Recorder, build_vehicle, divergence_reason, initial_rotor_thrust, initial_state
+from .sim import (FlightResult, Recorder, build_vehicle, divergence_reason, initial_rotor_thrust, initial_state,
+                  starting_estimates)
 from .trajectory import Reference
 from .vehicle import BODY, GroundTruth, Vehicle, check_inertia_tensor, nominal_mixer
 
@@ -128,14 +129,8 @@ class BatchFlight:
             v = self.base_vehicle
             self.vehicles.append(Vehicle(v.spec, m, v.nominal, v.rotors, GroundTruth.from_model(m), v.rotor_ids, v.max_thrust_n))
 
-        w1_0, w2_0 = [], []
-        for s, v in zip(scenarios, self.vehicles):
-            if s.controller.variant == "fixed-true":
-                a, b = v.truth.w1, v.truth.diag_kg_m2
-            else:
-                a, b = s.initial_estimates()
-            w1_0.append(a)
-            w2_0.append(b)
+        starts = [starting_estimates(s, v.truth) for s, v in zip(scenarios, self.vehicles)]
+        w1_0, w2_0 = [a for a, _ in starts], [b for _, b in starts]
         self.controller = AdaptiveController(
             _stack_gains([s.gains() for s in scenarios]),
             nominal_mixer(nominal, base.rotor_params()),

@@ -221,13 +221,18 @@ def divergence_reason(sim, position_error_m: float, body_rate_rad_s: float, quat
     return None
 
 
+def starting_estimates(scenario: Scenario, truth) -> tuple[np.ndarray, np.ndarray]:
+    """(Ŵ1(0), Ŵ2(0)) for a flight: the scenario's, or the truth for the ``fixed-true`` baseline."""
+    if scenario.controller.variant == "fixed-true":
+        return truth.w1, truth.diag_kg_m2
+    return scenario.initial_estimates()
+
+
 def make_controller(scenario: Scenario, vehicle: Vehicle, scalar: bool = True):
     """The scenario's controller for its vehicle (``fixed-true`` is given the truth): the
     plain-float implementation for one flight, or the batched reference (``scalar=False``)."""
     nominal = scenario.nominal()
-    w1_0, w2_0 = scenario.initial_estimates()
-    if scenario.controller.variant == "fixed-true":
-        w1_0, w2_0 = vehicle.truth.w1, vehicle.truth.diag_kg_m2
+    w1_0, w2_0 = starting_estimates(scenario, vehicle.truth)
     cls = ScalarAdaptiveController if scalar else AdaptiveController
     return cls(
         scenario.gains(),
