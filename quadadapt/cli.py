@@ -124,9 +124,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
+    from .sweep import Sweep, is_sweep_file
+
     worst = EXIT_OK
     for path in args.scenarios:
         try:
+            if is_sweep_file(path):
+                sweep = Sweep(path)
+                print(f"ok: {path} (sweep {sweep.name}, {len(sweep.flights)} flights)")
+                continue
             scenario = load_scenario(path)
         except QuadadaptError as exc:
             print(f"error: {exc}", file=sys.stderr)

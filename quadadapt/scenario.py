@@ -121,6 +121,18 @@ def parse_section(cls, raw: Any, path: str):
             hint = difflib.get_close_matches(str(key), list(fields), n=1, cutoff=0.6)
             extra = f"; did you mean {hint[0]!r}?" if hint else f"; known keys: {', '.join(fields)}"
             raise _fail(f"{path}.{key}" if path else str(key), f"unknown key{extra}")
+    used_by = getattr(cls, "USED_BY", None)
+    if used_by is not None:
+        # Keys that only some variants read (say, motor lag for ideal rotors) are errors where
+        # they would be ignored, rather than silently unused.
+        selector, table = used_by
+        chosen = raw.get(selector, fields[selector].default)
+        if chosen in table:
+            for key in raw:
+                if key != selector and key not in table[chosen]:
+                    where = f"{path}.{key}" if path else str(key)
+                    uses = ", ".join(table[chosen]) or "no other keys"
+                    raise _fail(where, f"not used by {selector} {chosen!r} (it uses {uses})")
     values = {}
     for name, f in fields.items():
         sub = f"{path}.{name}" if path else name
@@ -138,7 +150,13 @@ def parse_section(cls, raw: Any, path: str):
 def to_plain(obj) -> Any:
     """A dataclass tree as plain YAML/JSON-ready values (tuples become lists)."""
     if dataclasses.is_dataclass(obj):
-        return {f.name: to_plain(getattr(obj, f.name)) for f in dataclasses.fields(obj) if f.metadata}
+        names = [f.name for f in dataclasses.fields(obj) if f.metadata]
+        used_by = getattr(obj, "USED_BY", None)
+        if used_by is not None:  # only the keys its variant reads, so the output loads back
+            selector, table = used_by
+            keep = {selector, *table.get(getattr(obj, selector), names)}
+            names = [n for n in names if n in keep]
+        return {n: to_plain(getattr(obj, n)) for n in names}
     if isinstance(obj, tuple):
         return [to_plain(x) for x in obj]
     return obj
@@ -185,6 +203,8 @@ class VehicleSection:
 
 @dataclass(frozen=True)
 class RotorsSection:
+    USED_BY = ("mode", {"ideal": (), "limited": ("thrust_to_weight", "f_max_n", "tau_m_s")})
+
     mode: str = _f("limited", _STR, choices=("ideal", "limited"))
     thrust_to_weight: float = num(2.5, gt=1)
     f_max_n: float | None = num(None, gt=0, optional=True)
@@ -237,6 +257,9 @@ class ControllerSection:
 
 @dataclass(frozen=True)
 class YawSection:
+    USED_BY = ("type", {"constant": ("value_rad",), "sine": ("value_rad", "amplitude_rad", "period_s"),
+                        "rate": ("value_rad", "rate_rad_s")})
+
     type: str = _f("constant", _STR, choices=("constant", "sine", "rate"))
     value_rad: float = num(0.0)
     amplitude_rad: float = num(0.0)
@@ -255,6 +278,8 @@ _TRAJECTORY_KEYS = {
 
 @dataclass(frozen=True)
 class TrajectorySection:
+    USED_BY = ("type", {k: (*v, "yaw") for k, v in _TRAJECTORY_KEYS.items()})
+
     type: str = _f("hover", _STR, choices=tuple(_TRAJECTORY_KEYS))
     center_m: tuple = vec3((0.0, 0.0, 1.0))
     step_m: tuple = vec3((0.0, 0.0, 0.0))
@@ -422,14 +447,6 @@ class Scenario:
         log_ratio = sim.control_rate_hz / self.logging.rate_hz
         if self.logging.rate_hz > sim.control_rate_hz or abs(log_ratio - round(log_ratio)) > 1e-9:
             raise _fail("logging.rate_hz", f"must divide the control rate {sim.control_rate_hz:g} Hz, got {self.logging.rate_hz:g}")
-        used = set(_TRAJECTORY_KEYS[self.trajectory.type]) | {"type", "yaw"}
-        defaults = TrajectorySection()
-        for name in (f.name for f in dataclasses.fields(TrajectorySection)):
-            if name not in used and getattr(self.trajectory, name) != getattr(defaults, name):
-                raise _fail(
-                    f"trajectory.{name}",
-                    f"not used by type {self.trajectory.type!r} (it uses {', '.join(sorted(used - {'type'}))})",
-                )
         try:
             nominal = self.nominal()
             self.rotor_params()

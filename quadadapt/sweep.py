@@ -91,6 +91,15 @@ def _draw(spec: Any, rng: np.random.Generator, where: str) -> Any:
     return value.tolist() if value.ndim else float(value)
 
 
+def is_sweep_file(path: str | Path) -> bool:
+    """A YAML mapping with a ``base`` key is a sweep file (scenarios have no such key)."""
+    try:
+        raw = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError):
+        return False
+    return isinstance(raw, dict) and "base" in raw
+
+
 class Sweep:
     """A parsed sweep: the flights' raw scenarios (each already validated) and their varied
     parameters."""

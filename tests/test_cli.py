@@ -26,6 +26,8 @@ BAD = {
     "not_mapping": ("- 1\n- 2\n", "expected a mapping"),
     "yaml_syntax": ("controller: {alpha: [1, 2\n", "not valid YAML"),
     "unused_key": ("trajectory:\n  type: hover\n  radius_m: 2\n", "trajectory.radius_m: not used by type 'hover'"),
+    "unused_rotor_key": ("rotors:\n  mode: ideal\n  tau_m_s: 0.02\n", "rotors.tau_m_s: not used by mode 'ideal'"),
+    "unused_yaw_key": ("trajectory:\n  yaw: {type: rate, amplitude_rad: 1}\n", "trajectory.yaw.amplitude_rad: not used by type 'rate'"),
 }
 
 

@@ -38,3 +38,14 @@ def test_identify_is_the_scenario_the_readme_promises():
     scales = scenario.vehicle.perturbation.inertia_scale
     assert all(abs(s - 1) >= 0.3 for s in scales) and len(set(scales)) == 3
     assert scenario.expect.inertia_error_pct.max == (2.0, 2.0, 2.0)
+
+
+@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+def test_resolved_scenario_loads_back_as_the_same_scenario(path, tmp_path):
+    """The scenario.yaml a run folder keeps is a valid scenario that means the same thing."""
+    from quadadapt.scenario import dump_scenario
+
+    scenario = load_scenario(path)
+    copy = tmp_path / "resolved.yaml"
+    copy.write_text(dump_scenario(scenario))
+    assert load_scenario(copy) == scenario
