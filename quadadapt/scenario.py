@@ -273,6 +273,7 @@ _TRAJECTORY_KEYS = {
     "circle": ("center_m", "radius_m", "period_s"),
     "helix": ("center_m", "radius_m", "period_s", "climb_rate_m_s"),
     "lissajous": ("center_m", "amplitude_m", "frequency_hz", "phase_rad"),
+    "figure8": ("center_m", "amplitude_m", "period_s"),
 }
 
 

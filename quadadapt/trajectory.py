@@ -55,7 +55,7 @@ class Trajectory:
     ``circle``: radius_m about center_m in the horizontal plane, one turn per period_s.
     ``helix``: circle plus ``climb_rate_m_s`` upward.
     ``lissajous``: ``center_m + amplitude_m ⊙ sin(2π·frequency_hz·t + phase_rad)`` per axis;
-    a figure-eight is amplitudes (A, B, ·) with frequencies (f, 2f, ·).
+    ``figure8``: ``center_m + (Ax·sin ωt, Ay·sin 2ωt, Az·sin ωt)``, ω = 2π/period_s.
     """
 
     type: str = "hover"
@@ -85,10 +85,14 @@ class Trajectory:
             pos = c + np.array([r * cw, r * sw, climb * t])
             vel = np.array([-r * w * sw, r * w * cw, climb])
             acc = np.array([-r * w * w * cw, -r * w * w * sw, 0.0])
-        elif self.type == "lissajous":
+        elif self.type in ("lissajous", "figure8"):
             amp = np.asarray(self.amplitude_m, dtype=float)
-            w = 2.0 * math.pi * np.asarray(self.frequency_hz, dtype=float)
-            arg = w * t + np.asarray(self.phase_rad, dtype=float)
+            if self.type == "figure8":
+                w = 2.0 * math.pi / self.period_s * np.array([1.0, 2.0, 1.0])
+                arg = w * t
+            else:
+                w = 2.0 * math.pi * np.asarray(self.frequency_hz, dtype=float)
+                arg = w * t + np.asarray(self.phase_rad, dtype=float)
             pos = c + amp * np.sin(arg)
             vel = amp * w * np.cos(arg)
             acc = -amp * w * w * np.sin(arg)
