@@ -35,7 +35,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"flying {scenario.name}: {scenario.simulation.duration_s:g} s, {scenario.rotors.mode} rotors, "
           f"{scenario.simulation.integrator} at {scenario.simulation.timestep_s:g} s, control {scenario.simulation.control_rate_hz:g} Hz",
           flush=True)
-    summary = run_scenario(scenario, out)
+    duration = scenario.simulation.duration_s
+
+    def progress(t_s: float) -> None:
+        sys.stderr.write(f"\r  t = {t_s:6.1f} / {duration:g} s")
+        sys.stderr.flush()
+
+    summary = run_scenario(scenario, out, progress if sys.stderr.isatty() else None)
+    if sys.stderr.isatty():
+        sys.stderr.write("\r" + " " * 30 + "\r")
     recording = str(out / RECORDING) if "recording" in summary["files"] else None
     print(format_table(summary, recording))
     print(f"run folder: {out}")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -39,9 +39,10 @@ def write_run_folder(result: FlightResult, out_dir: str | Path) -> dict[str, Any
     return summary
 
 
-def run_scenario(scenario: Scenario, out_dir: str | Path) -> dict[str, Any]:
-    """Fly a scenario and write its run folder."""
-    return write_run_folder(Flight(scenario).run(), out_dir)
+def run_scenario(scenario: Scenario, out_dir: str | Path, progress: Callable[[float], None] | None = None) -> dict[str, Any]:
+    """Fly a scenario and write its run folder; ``progress(t_s)`` is called about once per
+    simulated second."""
+    return write_run_folder(Flight(scenario).run(progress), out_dir)
 
 
 def load_log(run_dir: str | Path) -> dict[str, np.ndarray]:

@@ -275,6 +275,7 @@ class Flight:
         self.recorder = Recorder(1, self.n_updates, scenario.controls_per_log, self.controller.gains, truth.w1, truth.diag_kg_m2)
         self._update_index = 0
         self._armed = False
+        self._progress_every = max(1, int(round(1.0 / self.dt_s)))
         self._set_initial_state()
 
     # ------------------------------------------------------------------ set-up
@@ -366,7 +367,7 @@ class Flight:
                 if reason is not None:
                     at = data.time
                     break
-                if progress is not None and k % 1000 == 0:
+                if progress is not None and k % self._progress_every == 0:
                     progress(data.time)
         wall = time.perf_counter() - start
         final_error = float(np.linalg.norm(self.trajectory(data.time).pos_m - data.qpos[0:3]))
