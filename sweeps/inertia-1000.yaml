@@ -16,5 +16,5 @@ random:
   vary:
     vehicle.perturbation.inertia_scale: {uniform: {low: [1.0, 1.0, 0.7], high: [1.5, 1.5, 1.05]}}
     seed: {integers: {low: 0, high: 1000000}}
-chunk_size: 250
+chunk_size: 500
 threads: 2
