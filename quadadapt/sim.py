@@ -306,25 +306,37 @@ class Flight:
 
     def _control_update(self, d: mujoco.MjData) -> None:
         t = d.time
-        ref = self._reference(t)
+        if self._scalar:
+            self._update_in_floats(d, t, self._reference(t))
+        else:
+            self._update_in_arrays(d, t, self._reference(t))
+        self._update_index += 1
+
+    def _rotor_thrust_now(self, d: mujoco.MjData) -> np.ndarray:
+        # With motor lag the thrust is the actuator state; without, the command itself.
+        return d.act[:4] if self._lagged else d.ctrl[self.vehicle.rotor_ids]
+
+    def _update_in_arrays(self, d: mujoco.MjData, t: float, ref: Reference) -> None:
+        """The batched reference controller with N = 1."""
+        ctl = self.controller
+        pos, quat = d.qpos[0:3][None], d.qpos[3:7][None]
+        vel, nu = d.qvel[0:3][None], d.qvel[3:6][None]
+        w1_used, w2_used = ctl.w1_hat, ctl.w2_hat
+        out = ctl.update(pos, vel, quat, nu, ref.pos_m, ref.vel_m_s, ref.acc_m_s2, np.array([ref.yaw_rad]))
+        self.vehicle.set_rotor_thrusts(d, out.thrust_n[0])
+        rotor_now = self._rotor_thrust_now(d)[None]
+        self.recorder.record(self._update_index, t, pos, vel, quat, nu, ref, out, w1_used, w2_used, rotor_now)
+
+    def _update_in_floats(self, d: mujoco.MjData, t: float, ref: Reference) -> None:
+        """The plain-float controller; arrays are built only for the samples that are logged."""
         ctl = self.controller
         k = self._update_index
-        if not self._scalar:
-            pos, quat = d.qpos[0:3][None], d.qpos[3:7][None]
-            vel, nu = d.qvel[0:3][None], d.qvel[3:6][None]
-            w1_used, w2_used = ctl.w1_hat, ctl.w2_hat
-            out = ctl.update(pos, vel, quat, nu, ref.pos_m, ref.vel_m_s, ref.acc_m_s2, np.array([ref.yaw_rad]))
-            self.vehicle.set_rotor_thrusts(d, out.thrust_n[0])
-            rotor_now = (d.act[:4] if self._lagged else d.ctrl[self.vehicle.rotor_ids])[None]
-            self.recorder.record(k, t, pos, vel, quat, nu, ref, out, w1_used, w2_used, rotor_now)
-            self._update_index += 1
-            return
         qpos, qvel = d.qpos.tolist(), d.qvel.tolist()
         pos_d = ref.pos_m.tolist()
         w1_used, w2_used = ctl.w1_list, ctl.w2_list
         step = ctl.step(qpos[0:3], qvel[0:3], qpos[3:7], qvel[3:6], pos_d, ref.vel_m_s.tolist(), ref.acc_m_s2.tolist(), ref.yaw_rad)
         self.vehicle.set_rotor_thrusts(d, step.thrust_n)
-        rotor_now = d.act[:4].tolist() if self._lagged else d.ctrl[self.vehicle.rotor_ids].tolist()
+        rotor_now = self._rotor_thrust_now(d).tolist()
         ex, ey, ez = pos_d[0] - qpos[0], pos_d[1] - qpos[1], pos_d[2] - qpos[2]
         e = step.e_rad_s
         self.recorder.accumulate_one(ex * ex + ey * ey + ez * ez, e[0] * e[0] + e[1] * e[1] + e[2] * e[2], step.saturated, max(rotor_now))
@@ -334,7 +346,6 @@ class Flight:
                 k, t, np.array([qpos[0:3]]), np.array([qvel[0:3]]), np.array([qpos[3:7]]), np.array([qvel[3:6]]), ref, out,
                 np.array([w1_used]), np.array([w2_used]), np.array([rotor_now]),
             )
-        self._update_index = k + 1
 
     # ------------------------------------------------------------------ the loop
     def _divergence(self) -> str | None:
