@@ -30,7 +30,7 @@ from .scenario import Scenario, to_plain
 from .sim import (FlightResult, Recorder, build_vehicle, divergence_reason, initial_rotor_thrust, initial_state,
                   starting_estimates)
 from .trajectory import Reference
-from .vehicle import BODY, GroundTruth, Vehicle, check_inertia_tensor, nominal_mixer
+from .vehicle import BODY, GroundTruth, Vehicle, nominal_mixer
 
 # The log columns a summary needs (offline fit, convergence times); full logs come from flying
 # a flight alone, which gives the same numbers.
@@ -111,16 +111,9 @@ class BatchFlight:
         model = self.base_vehicle.model
         self.batch = mujoco.batch.Batch(model, n, nthread)
         nominal = base.nominal()
-        tensors = []
-        for i, s in enumerate(scenarios):
-            tensor = s.perturbation().inertia_tensor(nominal)
-            try:
-                check_inertia_tensor(tensor, "vehicle.perturbation.inertia_kg_m2")
-            except ValueError as exc:
-                raise ScenarioError(f"sweep: flight {i}: {exc}") from None
-            tensors.append(tensor)
+        # Each Scenario's inertia was checked when it was parsed (Scenario.check).
         body = self.batch.body(BODY)
-        body.inertia = np.array([np.diag(t) for t in tensors])
+        body.inertia = np.array([np.diag(s.perturbation().inertia_tensor(nominal)) for s in scenarios])
         body.mass = np.array([[s.perturbation().mass(nominal)] for s in scenarios])
         self.batch.set_const()  # without it the dynamics keep the base model's inertia
         self.vehicles = []

@@ -98,7 +98,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from .runner import run_scenario
-    from .scenario import parse_scenario
     from .sweep import Sweep, dask_client, run_sweep
 
     sweep = Sweep(args.sweep)
@@ -123,7 +122,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     for i in args.full_logs:
         if not 0 <= i < len(sweep.flights):
             raise QuadadaptError(f"--full-logs: no flight {i} (the sweep has {len(sweep.flights)})")
-        run_scenario(parse_scenario(sweep.flights[i]), out / "flights" / f"{i:05d}")
+        run_scenario(sweep.scenarios[i], out / "flights" / f"{i:05d}")
         print(f"full log of flight {i}: {out / 'flights' / f'{i:05d}'}")
     print(f"results: {out / 'results.csv'}")
     return EXIT_OK

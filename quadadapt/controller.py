@@ -169,12 +169,18 @@ class SecondOrderFilter:
         self.x: np.ndarray | None = None
         self.xdot: np.ndarray | None = None
 
+    @property
+    def coefficients(self) -> tuple[float, float, float, float, float, float]:
+        """(Φ00, Φ01, Φ10, Φ11, Γ0, Γ1) of ``[x, ẋ] ← Φ·[x, ẋ] + Γ·r``."""
+        (p00, p01), (p10, p11) = self._phi
+        g0, g1 = self._gamma
+        return float(p00), float(p01), float(p10), float(p11), float(g0), float(g1)
+
     def reset(self, x: np.ndarray, xdot: np.ndarray) -> None:
         self.x, self.xdot = np.array(x, dtype=float), np.array(xdot, dtype=float)
 
     def advance(self, target: np.ndarray) -> None:
-        (p00, p01), (p10, p11) = self._phi
-        g0, g1 = self._gamma
+        p00, p01, p10, p11, g0, g1 = self.coefficients
         x, xd = self.x, self.xdot
         self.x, self.xdot = p00 * x + p01 * xd + g0 * target, p10 * x + p11 * xd + g1 * target
 

@@ -19,13 +19,6 @@ from .controller import ControllerGains, ControlOutput, SecondOrderFilter, euler
 from .mixer import Mixer, MixResult
 
 
-def _filter_coeffs(wn: float, zeta: float, dt: float) -> tuple[float, float, float, float, float, float]:
-    f = SecondOrderFilter(wn, zeta, dt)
-    (p00, p01), (p10, p11) = f._phi
-    g0, g1 = f._gamma
-    return float(p00), float(p01), float(p10), float(p11), float(g0), float(g1)
-
-
 def _max_scale(base: list[float], delta: list[float], f_min: float, f_max: float) -> float:
     k = math.inf
     for b, d in zip(base, delta):
@@ -72,8 +65,8 @@ class ScalarAdaptiveController:
         self._ke = [float(x) for x in np.broadcast_to(g.k_eta, (3,))]
         self._lo = [float(x) for x in np.broadcast_to(g.inertia_min_kg_m2, (3,))]
         self._hi = [float(x) for x in np.broadcast_to(g.inertia_max_kg_m2, (3,))]
-        self._af = _filter_coeffs(g.angle_filter_wn_rad_s, g.angle_filter_zeta, dt_s)
-        self._rf = _filter_coeffs(g.rate_filter_wn_rad_s, g.rate_filter_zeta, dt_s)
+        self._af = SecondOrderFilter(g.angle_filter_wn_rad_s, g.angle_filter_zeta, dt_s).coefficients
+        self._rf = SecondOrderFilter(g.rate_filter_wn_rad_s, g.rate_filter_zeta, dt_s).coefficients
         self._inv_cols = [[float(x) for x in mixer.inverse[:, j]] for j in range(4)]
         self._matrix = mixer.matrix
 

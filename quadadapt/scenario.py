@@ -449,14 +449,14 @@ class Scenario:
         if self.logging.rate_hz > sim.control_rate_hz or abs(log_ratio - round(log_ratio)) > 1e-9:
             raise _fail("logging.rate_hz", f"must divide the control rate {sim.control_rate_hz:g} Hz, got {self.logging.rate_hz:g}")
         try:
-            nominal = self.nominal()
             self.rotor_params()
-            check_inertia_tensor(self.perturbation().inertia_tensor(nominal), "vehicle.perturbation.inertia_kg_m2")
+            tensor = self.perturbation().inertia_tensor(self.nominal())
+            check_inertia_tensor(tensor, "vehicle.perturbation.inertia_kg_m2")
         except ParameterError as exc:
             raise ScenarioError(str(exc)) from None
         # Forward-Euler stability of the discrete rate loop: e ← (1 − α·Δt·Î/I)·e (SPEC §4.4).
         _, w2 = self.initial_estimates()
-        true_diag = np.diag(self.perturbation().inertia_tensor(nominal))
+        true_diag = np.diag(tensor)
         loop_gain = float(np.max(self.controller.alpha * self.control_dt_s * w2 / true_diag))
         if loop_gain >= 2.0:
             need_hz = self.controller.alpha * float(np.max(w2 / true_diag)) / 2.0

@@ -99,20 +99,19 @@ def initial_state(scenario: Scenario, rng: np.random.Generator) -> tuple[np.ndar
     nominal = scenario.nominal()
     pos = np.array(init.position_m) if init.position_m is not None else ref.pos_m.copy()
     vel = np.array(init.velocity_m_s) if init.velocity_m_s is not None else ref.vel_m_s.copy()
-    a, tilt, norm = outer_loop(
+    _, tilt, norm = outer_loop(
         pos[None], vel[None], ref.pos_m[None], ref.vel_m_s[None], ref.acc_m_s2[None], np.array([ref.yaw_rad]),
         np.zeros(3), np.zeros(3), nominal.mass_kg, nominal.drag_kt_n_s_m, nominal.gravity_m_s2,
     )
+    nu = np.array(init.body_rates_rad_s)
     if init.attitude == "trajectory":
         euler = np.array([tilt[0, 0], tilt[0, 1], ref.yaw_rad])
+        # Consistent with the reference: the body rates that turn the heading at ψ̇d(0).
+        nu = nu + j2_inverse(euler[None])[0] @ np.array([0.0, 0.0, ref.yaw_rate_rad_s])
     elif init.attitude == "level":
         euler = np.array([0.0, 0.0, ref.yaw_rad])
     else:
         euler = np.array(init.euler_rad)
-    nu = np.array(init.body_rates_rad_s)
-    if init.attitude == "trajectory":
-        # Consistent with the reference: the body rates that turn the heading at ψ̇d(0).
-        nu = nu + j2_inverse(euler[None])[0] @ np.array([0.0, 0.0, ref.yaw_rate_rad_s])
     if init.random_body_rates_rad_s > 0:
         nu = nu + rng.uniform(-init.random_body_rates_rad_s, init.random_body_rates_rad_s, 3)
     return pos, vel, quat_from_euler_zyx(euler), nu, float(nominal.mass_kg * norm[0])

@@ -32,7 +32,7 @@ import numpy as np
 import yaml
 
 from .errors import ScenarioError
-from .scenario import dump_scenario, parse_scenario
+from .scenario import Scenario, dump_scenario, parse_scenario
 
 SWEEP_KEYS = ("name", "description", "base", "overrides", "grid", "random", "chunk_size", "threads")
 RANDOM_KEYS = ("count", "seed", "vary")
@@ -162,7 +162,8 @@ class Sweep:
             rng = np.random.default_rng(seed)
             draws = [{k: _draw(spec, rng, f"random.vary.{k}") for k, spec in vary.items()} for _ in range(count)]
 
-        self.flights: list[dict] = []
+        self.flights: list[dict] = []  # raw, as sent to a chunk (plain data for Dask)
+        self.scenarios: list[Scenario] = []  # the same flights, parsed and validated
         self.parameters: list[dict] = []
         for combo in combos:
             for draw in draws:
@@ -173,7 +174,7 @@ class Sweep:
                 index = len(self.flights)
                 flight["name"] = f"{base['name']}-{index:05d}"
                 try:
-                    parse_scenario(flight, source=f"flight {index}")
+                    self.scenarios.append(parse_scenario(flight, source=f"flight {index}"))
                 except ScenarioError as exc:
                     raise ScenarioError(f"{exc} (parameters {params})") from None
                 self.flights.append(flight)
@@ -290,13 +291,13 @@ def run_sweep(
     flying_wall = time.perf_counter() - started
 
     rows = []
-    for i, (flight, params, s) in enumerate(zip(sweep.flights, sweep.parameters, summaries)):
+    for i, (scenario, params, s) in enumerate(zip(sweep.scenarios, sweep.parameters, summaries)):
         folder = out / "flights" / f"{i:05d}"
         folder.mkdir(exist_ok=True)
         s = dict(s)
         s["wall_time_s"] = None  # a flight in a batch has no wall time of its own
         (folder / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
-        (folder / "scenario.yaml").write_text(dump_scenario(parse_scenario(flight)))
+        (folder / "scenario.yaml").write_text(dump_scenario(scenario))
         rows.append(_row(i, params, s))
     columns = list(dict.fromkeys(k for r in rows for k in r))
     with open(out / "results.csv", "w", newline="") as fh:
@@ -321,7 +322,7 @@ def run_sweep(
     if measure_engine:
         nsim = min(sweep.chunk_size, total)
         nstep = max(1, min(1000, steps // max(total, 1)))
-        per_period = parse_scenario(sweep.flights[0]).steps_per_control
+        per_period = sweep.scenarios[0].steps_per_control
         rate = engine_batch_rate(sweep.flights[0], nsim, nstep, sweep.threads)
         rate_per_period = engine_batch_rate(sweep.flights[0], nsim, nstep, sweep.threads, per_period)
         info["threads"] = sweep.threads
