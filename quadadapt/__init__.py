@@ -1,8 +1,8 @@
 """quadadapt: a MuJoCo testbed for adaptive quadrotor control with closed-loop inertia identification."""
 
-from .errors import ParameterError, QuadadaptError, ScenarioError
-from .mixer import Mixer, MixResult, allocation_matrix, rotor_layout
-from .vehicle import GroundTruth, Perturbation, RotorParams, Vehicle, VehicleParams, build_model
+from quadadapt.errors import ParameterError, QuadadaptError, ScenarioError
+from quadadapt.control.mixer import Mixer, MixResult, allocation_matrix, rotor_layout
+from quadadapt.plant.vehicle import GroundTruth, Perturbation, RotorParams, Vehicle, VehicleParams, build_model
 
 __all__ = [
     "GroundTruth",

@@ -13,7 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .errors import QuadadaptError
+from quadadapt.errors import QuadadaptError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -24,11 +24,12 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .runner import RECORDING, run_scenario
-    from .scenario import load_scenario
-    from .summary import format_table
+    from quadadapt.assets import find_scenario
+    from quadadapt.results.run_folder import RECORDING, run_scenario
+    from quadadapt.scenario import load_scenario
+    from quadadapt.results.summary import format_table
 
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(find_scenario(args.scenario))
     for warning in scenario.stability_warnings():
         print(f"warning: {warning}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("runs") / scenario.name
@@ -49,7 +50,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"run folder: {out}")
     passed = summary["expectations_passed"]
     if args.baselines:
-        from .compare import compare, render
+        from quadadapt.results.compare import compare, render
 
         folders = [str(out)]
         for variant in ("fixed-nominal", "fixed-true"):
@@ -68,14 +69,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from .compare import compare, render
+    from quadadapt.results.compare import compare, render
 
     print(render(compare(args.runs), args.format), end="")
     return EXIT_OK
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
-    from .figures import make_figures
+    from quadadapt.results.figures import make_figures
 
     manifest = make_figures(args.run)
     for name, entry in manifest["figures"].items():
@@ -84,11 +85,13 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from .bench import format_bench, run_bench, write_bench
-    from .scenario import load_scenario
+    from quadadapt.campaign.bench import format_bench, run_bench, write_bench
+    from quadadapt.scenario import load_scenario
 
-    paths = args.scenarios or sorted(str(p) for p in (Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
-    scenarios = [load_scenario(p) for p in paths]
+    from quadadapt.assets import find_scenario, shipped_scenarios
+
+    paths = args.scenarios or [str(p) for p in shipped_scenarios().values()]
+    scenarios = [load_scenario(find_scenario(p)) for p in paths]
     report = run_bench(scenarios, args.duration)
     print(format_bench(report))
     write_bench(report, args.json)
@@ -97,8 +100,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .runner import run_scenario
-    from .sweep import Sweep, dask_client, run_sweep
+    from quadadapt.results.run_folder import run_scenario
+    from quadadapt.campaign.sweep import Sweep, dask_client, run_sweep
 
     sweep = Sweep(args.sweep)
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
@@ -129,12 +132,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .scenario import load_scenario
+    from quadadapt.scenario import load_scenario
 
-    from .sweep import Sweep, is_sweep_file
+    from quadadapt.campaign.sweep import Sweep, is_sweep_file
+
+    from quadadapt.assets import find_scenario
 
     worst = EXIT_OK
-    for path in args.scenarios:
+    for name in args.scenarios:
+        path = find_scenario(name)
         try:
             if is_sweep_file(path):
                 sweep = Sweep(path)
@@ -151,11 +157,22 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return worst
 
 
+def _cmd_scenarios(args: argparse.Namespace) -> int:
+    from quadadapt.assets import describe_shipped, scenario_dir
+
+    rows = describe_shipped()
+    width = max(len(name) for name, _ in rows)
+    for name, text in rows:
+        print(f"{name:<{width}}  {text}")
+    print(f"(in {scenario_dir()}; fly one with: quadadapt run NAME)")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="quadadapt", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="fly a scenario and write a run folder")
-    run.add_argument("scenario", help="scenario YAML file")
+    run.add_argument("scenario", help="scenario YAML file, or the name of a shipped scenario (see: quadadapt scenarios)")
     run.add_argument("--out", help="run folder (default: runs/<scenario name>)")
     viewer = run.add_mutually_exclusive_group()
     viewer.add_argument("--spawn", action="store_true", help="open the recording in a Rerun viewer afterwards")
@@ -184,6 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--full-logs", type=lambda v: [int(x) for x in v.split(",") if x], default=[],
                        help="comma-separated flight numbers to also fly alone with a full run folder")
     sweep.set_defaults(func=_cmd_sweep)
+    scenarios = sub.add_parser("scenarios", help="list the shipped scenarios, one line each")
+    scenarios.set_defaults(func=_cmd_scenarios)
     validate = sub.add_parser("validate", help="check scenario files without flying them")
     validate.add_argument("scenarios", nargs="+")
     validate.set_defaults(func=_cmd_validate)

@@ -17,10 +17,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .controller import LAWS, ControllerGains
-from .errors import ParameterError, ScenarioError
-from .trajectory import Trajectory, YawProfile
-from .vehicle import INTEGRATORS, Perturbation, RotorParams, VehicleParams, check_inertia_tensor
+from quadadapt.estimators.paper import LAWS
+from quadadapt.errors import ParameterError, ScenarioError
+from quadadapt.control.reference import Trajectory, YawProfile
+from quadadapt.plant.vehicle import INTEGRATORS, Perturbation, RotorParams, VehicleParams, check_inertia_tensor
 
 # ---------------------------------------------------------------------------- field kinds
 _NUM, _INT, _BOOL, _STR, _VEC3, _SECTION = "number", "integer", "boolean", "string", "vec3", "section"
@@ -409,30 +409,6 @@ class Scenario:
             ix, iy, iz = nominal
             w1 = np.array([(iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz])
         return w1, w2
-
-    def gains(self) -> ControllerGains:
-        c = self.controller
-        nominal = np.array(self.vehicle.nominal.inertia_kg_m2)
-        return ControllerGains(
-            kp=np.array(c.kp),
-            kd=np.array(c.kd),
-            k_eta=np.array(c.k_eta),
-            angle_filter_wn_rad_s=c.angle_filter.wn_rad_s,
-            angle_filter_zeta=c.angle_filter.zeta,
-            rate_filter_wn_rad_s=c.rate_filter.wn_rad_s,
-            rate_filter_zeta=c.rate_filter.zeta,
-            alpha=c.alpha,
-            gamma1=c.gamma1,
-            gamma2=c.gamma2,
-            law=c.law,
-            adapt=c.variant == "adaptive",
-            projection=c.projection.enabled,
-            inertia_min_kg_m2=nominal * c.projection.inertia_min_scale,
-            inertia_max_kg_m2=nominal * c.projection.inertia_max_scale,
-            w1_bound=c.projection.w1_bound,
-            pause_on_saturation=c.pause_on_saturation,
-            tilt_limit_rad=None if c.tilt_limit_deg is None else math.radians(c.tilt_limit_deg),
-        )
 
     # ------------------------------------------------------------------ cross-field checks
     def check(self, path: str) -> None:

@@ -9,11 +9,11 @@ import mujoco
 import numpy as np
 
 from quadadapt import Perturbation, RotorParams, build_model
-from quadadapt.analysis import offline_estimate, time_inside_band
+from quadadapt.results.analysis import offline_estimate, time_inside_band
 from quadadapt.cli import main
-from quadadapt.compare import compare, render
+from quadadapt.results.compare import compare, render
 from quadadapt.scenario import parse_scenario
-from quadadapt.runner import run_scenario
+from quadadapt.results.run_folder import run_scenario
 
 
 def test_offline_fit_recovers_a_full_tensor_from_a_mujoco_flight():

@@ -8,18 +8,22 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadadapt.controller import (
-    ControllerGains,
-    SecondOrderFilter,
-    adaptation_rates,
+from quadadapt.control.kinematics import (
     coriolis_regressor,
     euler_zyx_from_quat,
     j2,
     j2_inverse,
-    outer_loop,
     quat_from_euler_zyx,
     wrap_angle,
 )
+from quadadapt.control.law import SecondOrderFilter, outer_loop
+from quadadapt.control.xp import ARRAY
+from quadadapt.estimators.paper import PaperLawParams, paper_rates
+
+
+def _c(a):
+    """(N, 3) rows → 3 components."""
+    return tuple(a[..., i] for i in range(a.shape[-1]))
 
 
 def _rx(a):
@@ -49,7 +53,8 @@ def test_outer_loop_inversion_recomposes_a_through_the_rotation_matrix():
     yaw = rng.uniform(-math.pi, math.pi, n)
     m, kt, g = 0.52, 0.95, 9.8
     zero = np.zeros(3)
-    a, tilt, norm = outer_loop(vel * 0, vel, vel * 0, vel, acc, yaw, zero, zero, m, kt, g)
+    a, tilt, norm = outer_loop(ARRAY, _c(vel * 0), _c(vel), _c(vel * 0), _c(vel), _c(acc), yaw, zero, zero, m, kt, g)
+    a, tilt = np.stack(a, axis=1), np.stack(tilt, axis=1)
     np.testing.assert_allclose(a, acc + (kt / m) * vel + [0, 0, g], atol=1e-12)
     keep = a[:, 2] > 0
     assert keep.sum() > 150
@@ -99,11 +104,11 @@ def test_command_filter_matches_critically_damped_step_response():
         assert filt.xdot[0, 0] == pytest.approx(wn * wn * t * math.exp(-wn * t), abs=1e-10)
 
 
+ALPHA = 7.0
+
+
 def _gains(law):
-    return ControllerGains(
-        kp=np.ones(3), kd=np.ones(3), k_eta=np.ones(3), angle_filter_wn_rad_s=10, angle_filter_zeta=1,
-        rate_filter_wn_rad_s=10, rate_filter_zeta=1, alpha=7.0, gamma1=0.3, gamma2=0.05, law=law,
-    )
+    return PaperLawParams(gamma1=0.3, gamma2=0.05, law=law)
 
 
 @pytest.mark.parametrize("law", ["corrected", "printed"])
@@ -121,12 +126,13 @@ def test_adaptation_law_against_the_lyapunov_derivative(law):
         w1_hat, w2_hat = w1 + rng.normal(0, 0.3, 3), inertia * rng.uniform(0.5, 1.5, 3)
         e = nu - nu_d
         f = coriolis_regressor(nu)
-        tau = -w2_hat * (g.alpha * e + w1_hat * f - nu_d_dot)
+        tau = -w2_hat * (ALPHA * e + w1_hat * f - nu_d_dot)
         nu_dot = w1 * f + tau / inertia  # the plant, (3)
         e_dot = nu_dot - nu_d_dot
-        dw1, dw2 = adaptation_rates(g, e, f, w1_hat, nu_d, nu_d_dot)
+        dw1, dw2 = (np.array(x) for x in paper_rates(g, tuple(e), tuple(f), tuple(ALPHA * e), tuple(w1_hat), tuple(nu_d),
+                                                     tuple(nu_d_dot)))
         v_dot = e @ e_dot + np.sum((w1_hat - w1) * dw1) / g.gamma1 + np.sum((w2_hat - inertia) * dw2 / inertia) / g.gamma2
-        residuals.append(v_dot + g.alpha * e @ e)
+        residuals.append(v_dot + ALPHA * e @ e)
     if law == "corrected":
         np.testing.assert_allclose(residuals, 0.0, atol=1e-12)
     else:

@@ -9,9 +9,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadadapt.runner import run_scenario
+from quadadapt.results.run_folder import run_scenario
 from quadadapt.scenario import parse_scenario
-from quadadapt.sim import Flight, control_callback, fly
+from quadadapt.sim.flight import Flight, control_callback, fly
 
 EXCITING = {
     "type": "lissajous",
@@ -43,13 +43,13 @@ def test_exactly_one_controller_update_per_control_period(integrator, calls_per_
     scenario = _scenario(simulation={"integrator": integrator, "duration_s": 0.2})
     flight = Flight(scenario)
     update_times, callback_calls = [], [0]
-    inner_step = flight.controller.step  # the single flight's per-update entry point
+    inner_step = flight.law.update  # the single flight's per-update entry point
 
     def counting_step(*args, **kwargs):
         update_times.append(flight.data.time)
         return inner_step(*args, **kwargs)
 
-    flight.controller.step = counting_step
+    flight.law.update = counting_step
     inner_callback = flight.__call__
 
     class Counting:
@@ -73,15 +73,38 @@ def test_exactly_one_controller_update_per_control_period(integrator, calls_per_
     assert callback_calls[0] == steps * calls_per_step
 
 
-def test_scalar_controller_matches_the_batched_reference():
-    """The single-flight controller (floats) and the batched one (numpy) fly the same flight."""
-    scenario = _scenario(rotors={"mode": "limited"}, simulation={"duration_s": 1.0}, initial_state={"random_body_rates_rad_s": 0.3})
-    fast = Flight(scenario, scalar_controller=True).run()
-    reference = Flight(scenario, scalar_controller=False).run()
-    for key in fast.log:
-        np.testing.assert_allclose(fast.log[key], reference.log[key], rtol=1e-10, atol=1e-12, err_msg=key)
-    np.testing.assert_allclose(fast.w2_final_kg_m2, reference.w2_final_kg_m2, rtol=1e-12)
-    assert fast.stats == pytest.approx(reference.stats, rel=1e-10)
+CONFIGURATIONS = [
+    dict(law=law, variant=variant, projection=projection, tilt=tilt, rotors=rotors)
+    for law in ("corrected", "printed")
+    for variant in ("adaptive", "fixed-nominal", "fixed-true")
+    for projection in (True, False)
+    for tilt in (None, 20.0)
+    for rotors in ("ideal", "limited")
+]
+
+
+@pytest.mark.parametrize("cfg", CONFIGURATIONS, ids=lambda c: "-".join(str(v) for v in c.values()))
+def test_one_controller_for_one_flight_and_for_a_batch(cfg):
+    """Every controller configuration the schema allows, flown by the single flight (floats in
+    mjcb_control) and by a batch (arrays on mujoco.batch): the same code, the same numbers."""
+    from quadadapt.sim.batch import BatchFlight
+
+    scenario = _scenario(
+        rotors={"mode": cfg["rotors"]},
+        controller={"law": cfg["law"], "variant": cfg["variant"], "projection": {"enabled": cfg["projection"]},
+                    "tilt_limit_deg": cfg["tilt"]},
+        simulation={"duration_s": 0.3},
+        initial_state={"random_body_rates_rad_s": 0.3},
+    )
+    single = Flight(scenario).run()
+    batched = BatchFlight([scenario, scenario], full_log=True).run()
+    for flight in batched:
+        assert single.log.keys() == flight.log.keys()
+        for key in single.log:
+            np.testing.assert_allclose(flight.log[key], single.log[key], rtol=1e-9, atol=1e-12, err_msg=key)
+        np.testing.assert_allclose(flight.w2_final_kg_m2, single.w2_final_kg_m2, rtol=1e-12)
+        np.testing.assert_allclose(flight.w1_final, single.w1_final, rtol=1e-12, atol=1e-14)
+        assert flight.stats == pytest.approx(single.stats, rel=1e-9)
 
 
 def test_control_callback_is_removed_even_on_error():

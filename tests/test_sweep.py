@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from quadadapt.cli import main
-from quadadapt.runner import run_scenario
+from quadadapt.results.run_folder import run_scenario
 from quadadapt.scenario import load_scenario
-from quadadapt.sweep import Sweep, run_chunk, run_sweep
+from quadadapt.campaign.sweep import Sweep, run_chunk, run_sweep
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -85,7 +85,7 @@ def test_sweep_feeds_compare(tiny, tmp_path, capsys):
 
 def test_sweep_on_a_local_dask_cluster_matches_the_local_run(tiny, tmp_path):
     """Acceptance 4: two worker processes on loopback; the same results table."""
-    from quadadapt.sweep import dask_client
+    from quadadapt.campaign.sweep import dask_client
 
     run_sweep(tiny, tmp_path / "local", progress=False, measure_engine=False)
     client = dask_client(None, 2)

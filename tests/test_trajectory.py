@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadadapt.trajectory import Trajectory, YawProfile
+from quadadapt.control.reference import Trajectory, YawProfile
 
 CASES = {
     "hover": Trajectory(type="hover", center_m=(1.0, -2.0, 3.0)),

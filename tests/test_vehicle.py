@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from quadadapt import ParameterError, Perturbation, RotorParams, VehicleParams, build_model
-from quadadapt.mixer import rotor_layout
-from quadadapt.vehicle import DRAG_ACTUATORS, ROTORS, SCENE_XML, VEHICLE_XML, nominal_mixer
+from quadadapt.control.mixer import rotor_layout
+from quadadapt.plant.vehicle import DRAG_ACTUATORS, ROTORS, SCENE_XML, VEHICLE_XML, nominal_mixer
 
 IDEAL = RotorParams(mode="ideal")
 

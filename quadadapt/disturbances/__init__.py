@@ -1,0 +1,1 @@
+"""Disturbances on the plant: wind through the drag law (none by default)."""

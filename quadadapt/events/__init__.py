@@ -1,0 +1,1 @@
+"""Mid-flight events that change the plant (none by default)."""

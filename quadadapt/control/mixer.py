@@ -12,8 +12,11 @@ All functions take a leading batch axis: wrenches ``(N, 4)``, thrusts ``(N, 4)``
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
+
+from quadadapt.control.xp import ARRAY
 
 
 def rotor_layout(arm_length_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -58,13 +61,16 @@ class MixResult:
     saturated: np.ndarray
 
 
-def _max_scale(base: np.ndarray, delta: np.ndarray, f_min: float, f_max: float) -> np.ndarray:
-    """Largest k in [0, 1] with ``f_min <= base + k·delta <= f_max`` for every rotor."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        upper = np.where(delta > 0.0, (f_max - base) / delta, np.inf)
-        lower = np.where(delta < 0.0, (f_min - base) / delta, np.inf)
-    k = np.minimum(upper, lower).min(axis=-1)
-    return np.minimum(np.maximum(k, 0.0), 1.0)
+class MixComponents(NamedTuple):
+    """The saturation policy's answer, component-wise (floats for one flight, (N,) arrays for
+    N): rotor thrusts (4 components, N), the roll/pitch and yaw scale factors, whether the
+    collective was clipped, and whether anything was."""
+
+    thrust_n: tuple[Any, Any, Any, Any]
+    roll_pitch_scale: Any
+    yaw_scale: Any
+    collective_clipped: Any
+    saturated: Any
 
 
 class Mixer:
@@ -92,6 +98,9 @@ class Mixer:
             raise ValueError(f"mixer: f_max_n must exceed f_min_n, got {f_min_n} .. {f_max_n}")
         self.f_min_n = f_min_n
         self.f_max_n = f_max_n
+        # Plain floats for the component-wise policy (no numpy scalars on the hot path).
+        self._inverse_columns = [[float(x) for x in self.inverse[:, j]] for j in range(4)]
+        self.matrix_rows = [[float(x) for x in row] for row in self.matrix]
 
     @property
     def limited(self) -> bool:
@@ -105,25 +114,43 @@ class Mixer:
         """``w = M·f`` for thrusts (N, 4)."""
         return np.asarray(thrust_n, dtype=float) @ self.matrix.T
 
+    def mix_components(self, xp, u: Any, tau_p: Any, tau_q: Any, tau_r: Any) -> MixComponents:
+        """The policy on component-wise requests (``xp``: :mod:`quadadapt.control.xp` namespace):
+        collective first, then roll and pitch scaled together, then yaw with what is left."""
+        c0, c1, c2, c3 = self._inverse_columns
+        if not self.limited:
+            thrust = tuple(c0[i] * u + c1[i] * tau_p + c2[i] * tau_q + c3[i] * tau_r for i in range(4))
+            no = xp.logical_and(False, u == u)  # False, in the kind of u
+            return MixComponents(thrust, 1.0, 1.0, no, no)
+        f_min, f_max = self.f_min_n, self.f_max_n
+        u_c = xp.clip(u, 4.0 * f_min, 4.0 * f_max)
+        base = [u_c * c0[i] for i in range(4)]
+        d_rp = [tau_p * c1[i] + tau_q * c2[i] for i in range(4)]
+        k_rp = xp.max_scale(base, d_rp, f_min, f_max)
+        base = [base[i] + k_rp * d_rp[i] for i in range(4)]
+        d_yaw = [tau_r * c3[i] for i in range(4)]
+        k_yaw = xp.max_scale(base, d_yaw, f_min, f_max)
+        # The clip only removes rounding: base + k·delta is inside the box by construction.
+        thrust = tuple(xp.clip(base[i] + k_yaw * d_yaw[i], f_min, f_max) for i in range(4))
+        clipped = u_c != u
+        saturated = xp.logical_or(clipped, xp.logical_or(k_rp < 1.0, k_yaw < 1.0))
+        return MixComponents(thrust, k_rp, k_yaw, clipped, saturated)
+
+    def torque_components(self, thrust_n) -> tuple[Any, Any, Any]:
+        """Body torque (τp, τq, τr) of four rotor thrusts, rows 2–4 of ``M·f``, component-wise."""
+        m = self.matrix_rows
+        f0, f1, f2, f3 = thrust_n
+        return tuple(m[r][0] * f0 + m[r][1] * f1 + m[r][2] * f2 + m[r][3] * f3 for r in (1, 2, 3))
+
     def mix(self, wrench: np.ndarray) -> MixResult:
         """Rotor thrusts for requested wrenches (N, 4), applying the saturation policy."""
         wrench = np.atleast_2d(np.asarray(wrench, dtype=float))
         n = wrench.shape[0]
-        if not self.limited:
-            thrust = self.thrusts_for(wrench)
-            ones, no = np.ones(n), np.zeros(n, dtype=bool)
-            return MixResult(thrust, self.wrench_of(thrust), no, ones, ones.copy(), no.copy())
-        f_min, f_max = self.f_min_n, self.f_max_n
-        u = wrench[:, 0]
-        u_clipped = np.minimum(np.maximum(u, 4.0 * f_min), 4.0 * f_max)
-        base = u_clipped[:, None] * self.inverse[:, 0]
-        d_rp = wrench[:, 1:2] * self.inverse[:, 1] + wrench[:, 2:3] * self.inverse[:, 2]
-        k_rp = _max_scale(base, d_rp, f_min, f_max)
-        base = base + k_rp[:, None] * d_rp
-        d_yaw = wrench[:, 3:4] * self.inverse[:, 3]
-        k_yaw = _max_scale(base, d_yaw, f_min, f_max)
-        # The clip only removes rounding: base + k·delta is inside the box by construction.
-        thrust = np.minimum(np.maximum(base + k_yaw[:, None] * d_yaw, f_min), f_max)
-        collective_clipped = u_clipped != u
-        saturated = collective_clipped | (k_rp < 1.0) | (k_yaw < 1.0)
-        return MixResult(thrust, self.wrench_of(thrust), collective_clipped, k_rp, k_yaw, saturated)
+        out = self.mix_components(ARRAY, wrench[:, 0], wrench[:, 1], wrench[:, 2], wrench[:, 3])
+        thrust = np.stack(out.thrust_n, axis=1)
+
+        def full(x, dtype=float):
+            return np.broadcast_to(np.asarray(x, dtype=dtype), (n,)).copy()
+
+        return MixResult(thrust, self.wrench_of(thrust), full(out.collective_clipped, bool), full(out.roll_pitch_scale),
+                         full(out.yaw_scale), full(out.saturated, bool))

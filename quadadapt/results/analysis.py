@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from .vehicle import ROTORS
+from quadadapt.plant.vehicle import ROTORS
 
 GYRO_NOISE_RAD_S = 0.01
 WINDOW_S = 0.1

@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from . import analysis
-from .scenario import Bound, Scenario
-from .sim import FlightResult
+from quadadapt.results import analysis
+from quadadapt.scenario import Bound, Scenario
+from quadadapt.sim.flight import FlightResult
 
 PER_AXIS = {"inertia_error_pct": ("x", "y", "z"), "w1_error": ("x", "y", "z")}
 

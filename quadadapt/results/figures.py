@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import QuadadaptError
-from .runner import SUMMARY, load_log
+from quadadapt.errors import QuadadaptError
+from quadadapt.results.run_folder import SUMMARY, load_log
 
 AXES_XYZ = ("x", "y", "z")
 

@@ -31,8 +31,8 @@ import mujoco.batch
 import numpy as np
 import yaml
 
-from .errors import ScenarioError
-from .scenario import Scenario, dump_scenario, parse_scenario
+from quadadapt.errors import ScenarioError
+from quadadapt.scenario import Scenario, dump_scenario, parse_scenario
 
 SWEEP_KEYS = ("name", "description", "base", "overrides", "grid", "random", "chunk_size", "threads")
 RANDOM_KEYS = ("count", "seed", "vary")
@@ -188,8 +188,8 @@ class Sweep:
 def run_chunk(flights: list[dict], threads: int = 1) -> dict[str, Any]:
     """Fly one chunk of raw scenarios as one batch; returns their summaries and counts. Runs in
     this process or on a Dask worker: it takes and returns plain data."""
-    from .batch import BatchFlight
-    from .summary import build_summary
+    from quadadapt.sim.batch import BatchFlight
+    from quadadapt.results.summary import build_summary
 
     scenarios = [parse_scenario(f, source=f["name"]) for f in flights]
     start = time.perf_counter()
@@ -203,7 +203,7 @@ def engine_batch_rate(flight: dict, nsim: int, nstep: int, threads: int = 1, ste
     """Sim-steps per second of ``mujoco.batch`` alone on the flights' model, constant controls:
     ``nstep`` steps in one call, or in calls of ``steps_per_call`` (what any controller in the loop
     must do: one call per control period)."""
-    from .sim import build_vehicle
+    from quadadapt.config.build import build_vehicle
 
     scenario = parse_scenario(flight, source=flight["name"])
     vehicle = build_vehicle(scenario)

@@ -15,14 +15,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from .errors import ParameterError
-from .mixer import Mixer, rotor_layout
+from quadadapt.assets import model_dir
+from quadadapt.control.mixer import Mixer, rotor_layout
+from quadadapt.errors import ParameterError
 
-MODEL_DIR = Path(__file__).resolve().parent.parent / "models" / "quadrotor"
+MODEL_DIR = model_dir()
 VEHICLE_XML = MODEL_DIR / "quadrotor.xml"
 SCENE_XML = MODEL_DIR / "scene.xml"
 
 BODY = "quadrotor"
+ROOT_JOINT = "root"
 ROTORS = ("rotor1", "rotor2", "rotor3", "rotor4")
 DRAG_ACTUATORS = ("drag_x", "drag_y", "drag_z")
 
@@ -240,6 +242,22 @@ class Vehicle:
     truth: GroundTruth
     rotor_ids: np.ndarray = field(repr=False)
     max_thrust_n: float | None
+
+    def __post_init__(self) -> None:
+        # Everything by name: a second stateful actuator or joint must not shift what we read.
+        m = self.model
+        joint = m.joint(ROOT_JOINT)
+        self.qpos_adr = int(joint.qposadr[0])
+        self.qvel_adr = int(joint.dofadr[0])
+        adr = m.actuator_actadr[self.rotor_ids]
+        self.rotor_act_adr: np.ndarray | None = None if np.any(adr < 0) else adr.astype(int)
+
+    def rotor_thrust_now(self, data: mujoco.MjData) -> np.ndarray:
+        """Each rotor's thrust (N) as the plant holds it now: the motor state with lag, the
+        command itself without."""
+        if self.rotor_act_adr is not None:
+            return data.act[self.rotor_act_adr]
+        return data.ctrl[self.rotor_ids]
 
     def new_data(self, keyframe: str | None = "hover") -> mujoco.MjData:
         data = mujoco.MjData(self.model)

@@ -12,8 +12,8 @@ import statistics
 from pathlib import Path
 from typing import Any
 
-from .errors import QuadadaptError
-from .runner import SUMMARY
+from quadadapt.errors import QuadadaptError
+from quadadapt.results.run_folder import SUMMARY
 
 AXES = ("Ix", "Iy", "Iz")
 

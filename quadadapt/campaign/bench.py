@@ -20,9 +20,10 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .runner import write_run_folder
-from .scenario import Scenario
-from .sim import Flight, build_vehicle
+from quadadapt.results.run_folder import write_run_folder
+from quadadapt.scenario import Scenario
+from quadadapt.config.build import build_vehicle
+from quadadapt.sim.flight import Flight
 
 
 def engine_floor_s(scenario: Scenario, physics_steps: int) -> float:

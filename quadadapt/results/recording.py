@@ -16,9 +16,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from .analysis import MAX_STD_PCT, excitation_over_time
-from .sim import FlightResult
-from .vehicle import BODY, ROTORS
+from quadadapt.results.analysis import MAX_STD_PCT, excitation_over_time
+from quadadapt.sim.flight import FlightResult
+from quadadapt.plant.vehicle import BODY, ROTORS
 
 TIMELINE = "sim_time"
 THRUST_ARROW_M_PER_N = 0.12

@@ -13,9 +13,9 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .scenario import Scenario, dump_scenario
-from .sim import Flight, FlightResult
-from .summary import build_summary
+from quadadapt.scenario import Scenario, dump_scenario
+from quadadapt.sim.flight import Flight, FlightResult
+from quadadapt.results.summary import build_summary
 
 SUMMARY, LOG, RECORDING, SCENARIO, MODEL = "summary.json", "flight.npz", "recording.rrd", "scenario.yaml", "model.xml"
 
@@ -30,7 +30,7 @@ def write_run_folder(result: FlightResult, out_dir: str | Path) -> dict[str, Any
     summary = build_summary(result)
     files = {"log": LOG, "scenario": SCENARIO, "model": MODEL}
     if result.scenario.logging.rerun:
-        from .recording import write_recording  # rerun is imported only when a recording is made
+        from quadadapt.results.recording import write_recording  # rerun is imported only when a recording is made
 
         write_recording(result, out / RECORDING)
         files["recording"] = RECORDING

@@ -24,13 +24,16 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from .controller import AdaptiveController, ControllerGains
-from .errors import ScenarioError
-from .scenario import Scenario, to_plain
-from .sim import (FlightResult, Recorder, build_vehicle, divergence_reason, initial_rotor_thrust, initial_state,
-                  starting_estimates)
-from .trajectory import Reference
-from .vehicle import BODY, GroundTruth, Vehicle, nominal_mixer
+from quadadapt.config import build
+from quadadapt.control.xp import ARRAY
+from quadadapt.errors import ScenarioError
+from quadadapt.plant.vehicle import BODY, GroundTruth, Vehicle
+from quadadapt.scenario import Scenario, to_plain
+from quadadapt.sim.flight import FlightResult
+from quadadapt.sim.loop import ControlLoop
+from quadadapt.sim.monitor import divergence_reason, suspects
+from quadadapt.sim.recorder import Recorder
+from quadadapt.control.reference import Reference
 
 # The log columns a summary needs (offline fit, convergence times); full logs come from flying
 # a flight alone, which gives the same numbers.
@@ -78,26 +81,12 @@ def _first_difference(a, b, prefix: str = "") -> str:
     return ""
 
 
-def _stack_gains(gains: list[ControllerGains]) -> ControllerGains:
-    """One ControllerGains whose per-flight fields are (N, ·) arrays."""
-    def col(name):
-        return np.array([np.broadcast_to(getattr(g, name), (3,)) for g in gains], dtype=float)
-
-    def scalar(name):
-        return np.array([[getattr(g, name)] for g in gains], dtype=float)
-
-    return dataclasses.replace(
-        gains[0], kp=col("kp"), kd=col("kd"), k_eta=col("k_eta"), alpha=scalar("alpha"), gamma1=scalar("gamma1"),
-        gamma2=scalar("gamma2"), inertia_min_kg_m2=col("inertia_min_kg_m2"), inertia_max_kg_m2=col("inertia_max_kg_m2"),
-        w1_bound=scalar("w1_bound"),
-    )
-
-
 class BatchFlight:
     """Fly a list of compatible scenarios together on one ``mujoco.batch.Batch``."""
 
-    def __init__(self, scenarios: list[Scenario], nthread: int = 1) -> None:
-        """``nthread``: threads of the batch (results are bit-identical at any count)."""
+    def __init__(self, scenarios: list[Scenario], nthread: int = 1, full_log: bool = False) -> None:
+        """``nthread``: threads of the batch (results are bit-identical at any count);
+        ``full_log``: log every column a single flight logs (default: what summaries need)."""
         if not scenarios:
             raise ScenarioError("sweep: no flights")
         check_batchable(scenarios)
@@ -107,10 +96,11 @@ class BatchFlight:
         self.scenarios = scenarios
         n = self.n = len(scenarios)
         base = scenarios[0]
-        self.base_vehicle = build_vehicle(base)
+        self.base_vehicle = build.build_vehicle(base)
         model = self.base_vehicle.model
         self.batch = mujoco.batch.Batch(model, n, nthread)
         nominal = base.nominal()
+        n = self.n
         # Each Scenario's inertia was checked when it was parsed (Scenario.check).
         body = self.batch.body(BODY)
         body.inertia = np.array([np.diag(s.perturbation().inertia_tensor(nominal)) for s in scenarios])
@@ -122,40 +112,36 @@ class BatchFlight:
             v = self.base_vehicle
             self.vehicles.append(Vehicle(v.spec, m, v.nominal, v.rotors, GroundTruth.from_model(m), v.rotor_ids, v.max_thrust_n))
 
-        starts = [starting_estimates(s, v.truth) for s, v in zip(scenarios, self.vehicles)]
-        w1_0, w2_0 = [a for a, _ in starts], [b for _, b in starts]
-        self.controller = AdaptiveController(
-            _stack_gains([s.gains() for s in scenarios]),
-            nominal_mixer(nominal, base.rotor_params()),
-            mass_kg=nominal.mass_kg, drag_kt=nominal.drag_kt_n_s_m, gravity_m_s2=nominal.gravity_m_s2,
-            dt_s=base.control_dt_s, w1_initial=np.array(w1_0), w2_initial_kg_m2=np.array(w2_0),
-        )
-        self._w1_0, self._w2_0 = np.array(w1_0), np.array(w2_0)
+        self.law = build.control_law(scenarios, ARRAY)
+        self.estimator = build.control_estimator(scenarios, [v.truth for v in self.vehicles], ARRAY)
+        self._w1_0 = np.array(np.broadcast_arrays(*self.estimator.w1, np.zeros(n))[:3]).T.copy()
+        self._w2_0 = np.array(np.broadcast_arrays(*self.estimator.inertia_kg_m2, np.zeros(n))[:3]).T.copy()
         trajectories = [s.trajectory_fn() for s in scenarios]
         self._unique = list(dict.fromkeys(trajectories))
         self._traj_index = np.array([self._unique.index(t) for t in trajectories])
         self.n_updates = int(round(base.simulation.duration_s / base.control_dt_s))
-        self.recorder = Recorder(n, self.n_updates, base.controls_per_log, self.controller.gains,
-                                 np.array([v.truth.w1 for v in self.vehicles]),
-                                 np.array([v.truth.diag_kg_m2 for v in self.vehicles]), SUMMARY_COLUMNS)
+        self.recorder = Recorder(n, base.controls_per_log, self.law.mixer, np.array([v.truth.w1 for v in self.vehicles]),
+                                 np.array([v.truth.diag_kg_m2 for v in self.vehicles]), self.estimator,
+                                 columns=None if full_log else SUMMARY_COLUMNS, scalar=False)
+        self.loop = ControlLoop(self.law, self.estimator, [], self.recorder)
         self._set_initial_states()
 
     def _set_initial_states(self) -> None:
         b, n = self.batch, self.n
         qpos, qvel, ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
-        lagged = self.base_vehicle.model.na > 0
-        rotor_ids = self.base_vehicle.rotor_ids
+        v = self.base_vehicle
+        q0, v0, rotor_ids = v.qpos_adr, v.qvel_adr, v.rotor_ids
         quats, nus, yaws = np.zeros((n, 4)), np.zeros((n, 3)), np.zeros(n)
         for i, s in enumerate(self.scenarios):
-            pos, vel, quat, nu, u0 = initial_state(s, np.random.default_rng(s.seed))
-            qpos[i, 0:3], qpos[i, 3:7], qvel[i, 0:3], qvel[i, 3:6] = pos, quat, vel, nu
-            per_rotor = initial_rotor_thrust(u0, self.base_vehicle.max_thrust_n)
+            pos, vel, quat, nu, u0 = build.initial_state(s, np.random.default_rng(s.seed))
+            qpos[i, q0:q0 + 3], qpos[i, q0 + 3:q0 + 7], qvel[i, v0:v0 + 3], qvel[i, v0 + 3:v0 + 6] = pos, quat, vel, nu
+            per_rotor = build.initial_rotor_thrust(u0, v.max_thrust_n)
             ctrl[i, :] = 0.0
             ctrl[i, rotor_ids] = per_rotor
-            if lagged:
-                b.bind("act")[i, :] = per_rotor
+            if v.rotor_act_adr is not None:
+                b.bind("act")[i, v.rotor_act_adr] = per_rotor
             quats[i], nus[i], yaws[i] = quat, nu, s.trajectory_fn()(0.0).yaw_rad
-        self.controller.reset(quats, nus, yaws)
+        self.law.reset(quats, nus, yaws)
 
     def _reference(self, t: float) -> Reference:
         samples = [traj(t) for traj in self._unique]
@@ -176,9 +162,10 @@ class BatchFlight:
         base = self.scenarios[0]
         sim = base.simulation
         qpos, qvel, ctrl, clock = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl"), b.bind("time")
-        act = b.bind("act") if self.base_vehicle.model.na > 0 else None
-        rotor_ids = self.base_vehicle.rotor_ids
-        f_max = self.base_vehicle.max_thrust_n
+        v = self.base_vehicle
+        q0, v0, rotor_ids, act_adr = v.qpos_adr, v.qvel_adr, v.rotor_ids, v.rotor_act_adr
+        act = b.bind("act") if act_adr is not None else None
+        f_max = v.max_thrust_n
         steps = base.steps_per_control
         active = np.ones(n, dtype=bool)
         reasons: list[str | None] = [None] * n
@@ -188,6 +175,16 @@ class BatchFlight:
         bad_qacc = mujoco.mjtWarning.mjWARN_BADQACC
         ref_end: Reference | None = None
         ref_end_t = math.nan
+        ids = np.flatnonzero(active)
+
+        def write_thrust(thrust_n: tuple) -> tuple:
+            thrust = np.stack(np.broadcast_arrays(*thrust_n), axis=1)
+            if f_max is not None:
+                thrust = np.minimum(np.maximum(thrust, 0.0), f_max)
+            ctrl[ids[:, None], rotor_ids] = thrust[ids]
+            now = act[:, act_adr] if act is not None else ctrl[:, rotor_ids]
+            return tuple(now[:, i].copy() for i in range(4))
+
         with np.errstate(all="ignore"):  # flights that diverged keep being updated, unused
             for k in range(self.n_updates):
                 ids = np.flatnonzero(active)
@@ -196,45 +193,39 @@ class BatchFlight:
                 t = float(clock[ids[0]])
                 # The previous period's end is this one's start: same time, same reference.
                 ref = ref_end if ref_end is not None and ref_end_t == t else self._reference(t)
-                pos, quat, vel, nu = qpos[:, 0:3].copy(), qpos[:, 3:7].copy(), qvel[:, 0:3].copy(), qvel[:, 3:6].copy()
-                ctl = self.controller
-                w1_used, w2_used = ctl.w1_hat, ctl.w2_hat
-                out = ctl.update(pos, vel, quat, nu, ref.pos_m, ref.vel_m_s, ref.acc_m_s2, ref.yaw_rad)
-                thrust = out.thrust_n if f_max is None else np.minimum(np.maximum(out.thrust_n, 0.0), f_max)
-                ctrl[ids[:, None], rotor_ids] = thrust[ids]
-                rotor_now = act[:, :4] if act is not None else ctrl[:, rotor_ids]
-                self.recorder.record(k, t, pos, vel, quat, nu, ref, out, w1_used, w2_used, rotor_now.copy(), active)
+                pos = tuple(qpos[:, q0 + i].copy() for i in range(3))
+                quat = tuple(qpos[:, q0 + 3 + i].copy() for i in range(4))
+                vel = tuple(qvel[:, v0 + i].copy() for i in range(3))
+                nu = tuple(qvel[:, v0 + 3 + i].copy() for i in range(3))
+                cols = [tuple(np.asarray(a)[:, i] for i in range(3)) for a in (ref.pos_m, ref.vel_m_s, ref.acc_m_s2)]
+                self.loop.update(k, t, pos, vel, quat, nu, *cols, np.asarray(ref.yaw_rad), write_thrust, active)
                 updates[ids] += 1
                 b.step(ids, nstep=steps)
                 # The single flight's divergence test, vectorized, at the end of the period.
                 t_end = float(clock[ids[0]])
                 ref_end, ref_end_t = self._reference(t_end), t_end
-                err = np.sqrt(np.einsum("ni,ni->n", ref_end.pos_m - qpos[:, 0:3], ref_end.pos_m - qpos[:, 0:3]))
-                rate = np.sqrt(np.einsum("ni,ni->n", qvel[:, 3:6], qvel[:, 3:6]))
-                x, y = qpos[:, 4], qpos[:, 5]
-                cos_tilt = 1.0 - 2.0 * (x * x + y * y)
-                finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
+                root_q, root_v = qpos[:, q0:q0 + 7], qvel[:, v0:v0 + 6]
+                suspect, err, rate, finite = suspects(sim, ref_end.pos_m, root_q, root_v, b.warning[:, bad_qacc, 0] > 0)
                 bad = b.warning[:, bad_qacc, 0] > 0
-                suspect = active & (~finite | bad | ~(err <= sim.max_position_error_m) | ~(rate <= sim.max_body_rate_rad_s)
-                                    | ~(cos_tilt >= math.cos(math.radians(sim.max_tilt_deg)) - 1e-12))
-                for i in np.flatnonzero(suspect):
-                    reason = divergence_reason(sim, float(err[i]), float(rate[i]), qpos[i, 3:7], bool(finite[i]), bool(bad[i]))
+                for i in np.flatnonzero(active & suspect):
+                    reason = divergence_reason(sim, float(err[i]), float(rate[i]), root_q[i, 3:7], bool(finite[i]), bool(bad[i]))
                     if reason is not None:
                         reasons[i], at[i], active[i] = reason, t_end, False
                 if progress is not None and k % 100 == 0:
                     progress(k)
         wall = time.perf_counter() - start
         results = []
-        final_ref = None
+        w1_f = np.array(np.broadcast_arrays(*self.estimator.w1, np.zeros(n))[:3]).T
+        w2_f = np.array(np.broadcast_arrays(*self.estimator.inertia_kg_m2, np.zeros(n))[:3]).T
         for i, s in enumerate(self.scenarios):
             t_i = float(clock[i])
             final_ref = self._unique[self._traj_index[i]](t_i)
-            final_error = float(np.linalg.norm(final_ref.pos_m - qpos[i, 0:3]))
+            final_error = float(np.linalg.norm(final_ref.pos_m - qpos[i, q0:q0 + 3]))
             results.append(FlightResult(
                 scenario=s, vehicle=self.vehicles[i], log=self.recorder.flight_log(i), sim_time_s=t_i, wall_time_s=wall,
                 physics_steps=int(updates[i]) * steps, control_updates=int(updates[i]),
                 w1_initial=self._w1_0[i], w2_initial_kg_m2=self._w2_0[i],
-                w1_final=self.controller.w1_hat[i].copy(), w2_final_kg_m2=self.controller.w2_hat[i].copy(),
+                w1_final=w1_f[i].copy(), w2_final_kg_m2=w2_f[i].copy(),
                 diverged_reason=reasons[i], diverged_at_s=None if math.isnan(at[i]) else float(at[i]),
                 stats=self.recorder.stats(i, final_error),
             ))

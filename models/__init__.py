@@ -1,0 +1,1 @@
+"""Package data: the quadrotor MJCF (see quadrotor/README.md)."""

@@ -1,0 +1,1 @@
+"""Campaigns: sweeps (locally or on Dask) and the speed benchmark."""

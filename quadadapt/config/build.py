@@ -1,0 +1,133 @@
+"""The one bridge from a scenario (configuration) to the objects a flight is made of: the
+compiled vehicle, the control law, the estimators and the starting state. Single flights get
+float components; a batch of N gets (N,) arrays where its flights differ.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from quadadapt.control.kinematics import j2_inverse, quat_from_euler_zyx
+from quadadapt.control.law import ControlLaw, ControlLawGains, outer_loop
+from quadadapt.control.mixer import Mixer
+from quadadapt.control.xp import ARRAY, FLOAT
+from quadadapt.estimators.paper import PaperLaw, PaperLawParams
+from quadadapt.plant.vehicle import GroundTruth, Vehicle, build_model, nominal_mixer
+from quadadapt.scenario import Scenario
+
+
+def build_vehicle(scenario: Scenario) -> Vehicle:
+    """The true vehicle the scenario describes, compiled."""
+    sim = scenario.simulation
+    return build_model(scenario.nominal(), scenario.perturbation(), scenario.rotor_params(),
+                       timestep_s=sim.timestep_s, integrator=sim.integrator)
+
+
+def controller_mixer(scenario: Scenario) -> Mixer:
+    """The mixer the controller uses: nominal geometry, the rotors' thrust range."""
+    return nominal_mixer(scenario.nominal(), scenario.rotor_params())
+
+
+def _stack(values: Sequence, xp):
+    """One component: a float for one flight, an (N,) array for a batch (a float if all equal)."""
+    if xp is FLOAT:
+        return float(values[0])
+    arr = np.asarray(values, dtype=float)
+    return float(arr[0]) if np.all(arr == arr[0]) else arr
+
+
+def _vec(rows: Sequence[Sequence[float]], xp) -> tuple:
+    return tuple(_stack([r[i] for r in rows], xp) for i in range(3))
+
+
+def law_gains(scenarios: Sequence[Scenario], xp=FLOAT) -> ControlLawGains:
+    """The control law's gains of one scenario (FLOAT) or stacked for a batch (ARRAY)."""
+    c = [s.controller for s in scenarios]
+    first = c[0]
+    return ControlLawGains(
+        kp=_vec([x.kp for x in c], xp), kd=_vec([x.kd for x in c], xp), k_eta=_vec([x.k_eta for x in c], xp),
+        angle_filter_wn_rad_s=first.angle_filter.wn_rad_s, angle_filter_zeta=first.angle_filter.zeta,
+        rate_filter_wn_rad_s=first.rate_filter.wn_rad_s, rate_filter_zeta=first.rate_filter.zeta,
+        alpha=_stack([x.alpha for x in c], xp),
+        tilt_limit_rad=None if first.tilt_limit_deg is None else math.radians(first.tilt_limit_deg),
+    )
+
+
+def paper_params(scenarios: Sequence[Scenario], xp=FLOAT) -> PaperLawParams:
+    """The paper's law as the controller section configures it (the control-role estimator)."""
+    c = [s.controller for s in scenarios]
+    nominal = [np.array(s.vehicle.nominal.inertia_kg_m2) for s in scenarios]
+    first = c[0]
+    return PaperLawParams(
+        gamma1=_stack([x.gamma1 for x in c], xp), gamma2=_stack([x.gamma2 for x in c], xp), law=first.law,
+        adapt=first.variant == "adaptive", projection=first.projection.enabled,
+        inertia_min_kg_m2=_vec([n * x.projection.inertia_min_scale for n, x in zip(nominal, c)], xp),
+        inertia_max_kg_m2=_vec([n * x.projection.inertia_max_scale for n, x in zip(nominal, c)], xp),
+        w1_bound=_stack([x.projection.w1_bound for x in c], xp), pause_on_saturation=first.pause_on_saturation,
+    )
+
+
+def control_law(scenarios: Sequence[Scenario], xp=FLOAT) -> ControlLaw:
+    nominal = scenarios[0].nominal()
+    return ControlLaw(law_gains(scenarios, xp), controller_mixer(scenarios[0]), mass_kg=nominal.mass_kg,
+                      drag_kt=nominal.drag_kt_n_s_m, gravity_m_s2=nominal.gravity_m_s2,
+                      dt_s=scenarios[0].control_dt_s, xp=xp)
+
+
+def control_estimator(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=FLOAT) -> PaperLaw:
+    """The estimator in the control role, reset to its starting estimates."""
+    est = PaperLaw(paper_params(scenarios, xp), xp)
+    starts = [starting_estimates(s, t) for s, t in zip(scenarios, truths)]
+    est.reset(_vec([w1 for w1, _ in starts], xp), _vec([w2 for _, w2 in starts], xp))
+    return est
+
+
+def starting_estimates(scenario: Scenario, truth: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
+    """(Ŵ1(0), Ŵ2(0)) for a flight: the scenario's, or the truth for the ``fixed-true`` baseline."""
+    if scenario.controller.variant == "fixed-true":
+        return truth.w1, truth.diag_kg_m2
+    return scenario.initial_estimates()
+
+
+def initial_state(scenario: Scenario, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """(position, velocity (world), quaternion wxyz, body rates, initial collective thrust N).
+
+    With ``attitude: trajectory`` the start is consistent with the reference: the attitude the
+    outer loop asks for at t = 0 and the body rates of the desired yaw rate (plus any rates the
+    scenario adds)."""
+    init = scenario.initial_state
+    ref = scenario.trajectory_fn()(0.0)
+    nominal = scenario.nominal()
+    pos = np.array(init.position_m) if init.position_m is not None else ref.pos_m.copy()
+    vel = np.array(init.velocity_m_s) if init.velocity_m_s is not None else ref.vel_m_s.copy()
+    zero = (0.0, 0.0, 0.0)
+
+    def one(v):
+        return tuple(np.array([x]) for x in v)
+
+    _, (phi_d, theta_d), norm = outer_loop(ARRAY, one(pos), one(vel), one(ref.pos_m), one(ref.vel_m_s),
+                                           one(ref.acc_m_s2), np.array([ref.yaw_rad]), zero, zero, nominal.mass_kg,
+                                           nominal.drag_kt_n_s_m, nominal.gravity_m_s2)
+    nu = np.array(init.body_rates_rad_s)
+    if init.attitude == "trajectory":
+        euler = np.array([phi_d[0], theta_d[0], ref.yaw_rad])
+        # Consistent with the reference: the body rates that turn the heading at ψ̇d(0).
+        nu = nu + j2_inverse(euler[None])[0] @ np.array([0.0, 0.0, ref.yaw_rate_rad_s])
+    elif init.attitude == "level":
+        euler = np.array([0.0, 0.0, ref.yaw_rad])
+    else:
+        euler = np.array(init.euler_rad)
+    if init.random_body_rates_rad_s > 0:
+        nu = nu + rng.uniform(-init.random_body_rates_rad_s, init.random_body_rates_rad_s, 3)
+    return pos, vel, quat_from_euler_zyx(euler), nu, float(nominal.mass_kg * norm[0])
+
+
+def initial_rotor_thrust(u0_n: float, max_thrust_n: float | None) -> float:
+    """Per-rotor thrust for a start at collective thrust u0 (N), within the rotors' range."""
+    per_rotor = u0_n / 4.0
+    if max_thrust_n is not None:
+        per_rotor = min(max(per_rotor, 0.0), max_thrust_n)
+    return per_rotor

@@ -1,0 +1,1 @@
+"""The control law (SPEC §4: outer loop, link, Theorem 3.1's rate law), the mixer (6) with its saturation policy, reference trajectories and attitude kinematics. Plain numpy, component-wise for one flight or N."""

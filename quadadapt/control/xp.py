@@ -1,0 +1,77 @@
+"""Two namespaces for one set of formulas: component-wise maths on Python floats (one flight)
+or on ``(N,)`` numpy arrays (N flights side by side).
+
+The control law, mixer and estimators are written once, component by component (``px, py, pz``
+rather than a ``(3,)`` vector), against the functions here. With floats an update costs what
+hand-written scalar code costs (numpy spends about a microsecond per call on tiny arrays); with
+arrays the same formulas run a whole batch per call. The two differ only where Python needs a
+branch that numpy does with a mask.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+
+
+def _max_scale_float(base, delta, f_min: float, f_max: float) -> float:
+    """Largest k in [0, 1] with f_min <= b + k·d <= f_max for every (b, d) pair."""
+    k = math.inf
+    for b, d in zip(base, delta):
+        if d > 0.0:
+            k = min(k, (f_max - b) / d)
+        elif d < 0.0:
+            k = min(k, (f_min - b) / d)
+    return min(max(k, 0.0), 1.0)
+
+
+def _max_scale_array(base, delta, f_min: float, f_max: float) -> np.ndarray:
+    k = np.full(np.shape(base[0]), np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for b, d in zip(base, delta):
+            k = np.minimum(k, np.where(d > 0.0, (f_max - b) / d, np.where(d < 0.0, (f_min - b) / d, np.inf)))
+    return np.minimum(np.maximum(k, 0.0), 1.0)
+
+
+FLOAT = SimpleNamespace(
+    name="float",
+    sin=math.sin,
+    cos=math.cos,
+    atan2=math.atan2,
+    asin=math.asin,
+    sqrt=math.sqrt,
+    minimum=min,
+    maximum=max,
+    clip=lambda x, lo, hi: min(max(x, lo), hi),
+    mod=lambda a, b: a % b,
+    where=lambda cond, a, b: a if cond else b,
+    logical_and=lambda a, b: bool(a and b),
+    logical_or=lambda a, b: bool(a or b),
+    logical_not=lambda a: not a,
+    max_scale=_max_scale_float,
+)
+
+ARRAY = SimpleNamespace(
+    name="array",
+    sin=np.sin,
+    cos=np.cos,
+    atan2=np.arctan2,
+    asin=np.arcsin,
+    sqrt=np.sqrt,
+    minimum=np.minimum,
+    maximum=np.maximum,
+    clip=lambda x, lo, hi: np.minimum(np.maximum(x, lo), hi),
+    mod=np.mod,
+    where=np.where,
+    logical_and=np.logical_and,
+    logical_or=np.logical_or,
+    logical_not=np.logical_not,
+    max_scale=_max_scale_array,
+)
+
+
+def namespace_for(value) -> SimpleNamespace:
+    """FLOAT for a Python number, ARRAY for anything numpy."""
+    return FLOAT if isinstance(value, (float, int)) else ARRAY

@@ -1,0 +1,124 @@
+"""The paper's adaptation law (Theorem 3.1, (26)), corrected, as an estimator.
+
+    dŴ1/dt = γ1 · f(ν2) ⊙ e
+    dŴ2/dt = γ2 · e ⊙ (α·e + Ŵ1 ⊙ f(ν2) − N2d)
+
+elementwise, with e = ν2 − ν2d and f = (q·r, p·r, p·q). Ŵ2 estimates diag(Ix, Iy, Iz) (it *is*
+the inertia estimate) and Ŵ1 the ratios W1 = ((Iy−Iz)/Ix, (Iz−Ix)/Iy, (Ix−Iy)/Iz). The printed
+paper has N2d = diag(ν2d); the Lyapunov proof only closes with N2d = diag(ν̇2d) (``law:
+corrected``, the default; ``printed`` is kept so a user can see the difference). With the
+Lyapunov function (28),
+
+    V = ½|e|² + Σ (ŵ1ᵢ − w1ᵢ)²/(2γ1) + Σ (ŵ2ᵢ − Iᵢ)²/(2γ2·Iᵢ),
+
+the corrected law gives dV/dt = −α|e|² along the ideal closed loop (tested term by term).
+
+Choices beyond the paper (SPEC §4.3): projection onto a box (Ŵ2 within bounds, |Ŵ1| ≤ bound),
+on by default; no adaptation in an update whose torque the rotors could not deliver
+(``pause_on_saturation``); ``adapt=False`` freezes the estimates (the fixed baselines).
+Component-wise (floats or (N,) arrays); imports neither MuJoCo, YAML nor Rerun.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from quadadapt.control.xp import FLOAT
+from quadadapt.estimators.base import Estimator, RateSignals, Vec3
+
+LAWS = ("corrected", "printed")
+
+
+@dataclass(frozen=True)
+class PaperLawParams:
+    """γ1, γ2 (floats or (N,) arrays), the law's form, and the choices beyond the paper.
+
+    projection: clip Ŵ2 to [inertia_min, inertia_max] (kg·m², per axis) and Ŵ1 to
+    [−w1_bound, w1_bound]. pause_on_saturation: skip an update whose torque was clipped.
+    """
+
+    gamma1: Any
+    gamma2: Any
+    law: str = "corrected"
+    adapt: bool = True
+    projection: bool = True
+    inertia_min_kg_m2: Vec3 = (1e-4, 1e-4, 1e-4)
+    inertia_max_kg_m2: Vec3 = (1.0, 1.0, 1.0)
+    w1_bound: Any = 1.0
+    pause_on_saturation: bool = True
+
+    def __post_init__(self) -> None:
+        if self.law not in LAWS:
+            raise ValueError(f"law: must be one of {LAWS}, got {self.law!r}")
+
+
+def paper_rates(params: PaperLawParams, e: Vec3, f: Vec3, alpha_e: Vec3, w1_hat: Vec3, nu_d: Vec3,
+                nu_d_dot: Vec3) -> tuple[Vec3, Vec3]:
+    """(dŴ1/dt, dŴ2/dt) of (26), component-wise: ``γ1·f⊙e`` and ``γ2·e⊙(α·e + Ŵ1⊙f − N2d)``."""
+    n2d = nu_d_dot if params.law == "corrected" else nu_d
+    g1, g2 = params.gamma1, params.gamma2
+    dw1 = tuple(g1 * f[i] * e[i] for i in range(3))
+    dw2 = tuple(g2 * e[i] * (alpha_e[i] + w1_hat[i] * f[i] - n2d[i]) for i in range(3))
+    return dw1, dw2
+
+
+class PaperLaw(Estimator):
+    """Theorem 3.1's gradient law, for one flight (``xp`` = FLOAT) or N (ARRAY)."""
+
+    name = "paper"
+
+    def __init__(self, params: PaperLawParams, xp=FLOAT, name: str = "paper") -> None:
+        self.params, self.xp, self.name = params, xp, name
+        self.adapting: Any = params.adapt
+        self._w1: Vec3 = (0.0, 0.0, 0.0)
+        self._w2: Vec3 = (0.0, 0.0, 0.0)
+
+    def reset(self, w1_0: Vec3, inertia_0_kg_m2: Vec3) -> None:
+        self._w1, self._w2 = tuple(w1_0), tuple(inertia_0_kg_m2)
+
+    @property
+    def w1(self) -> Vec3:
+        return self._w1
+
+    @property
+    def inertia_kg_m2(self) -> Vec3:
+        return self._w2
+
+    def update(self, sig: RateSignals, dt_s: float) -> None:
+        prm, xp = self.params, self.xp
+        if not prm.adapt:
+            self.adapting = xp.logical_and(False, sig.saturated)  # False, in the kind of the signals
+            return
+        adapting = xp.logical_not(sig.saturated) if prm.pause_on_saturation else xp.logical_or(True, sig.saturated)
+        self.adapting = adapting
+        if xp is FLOAT and not adapting:
+            return
+        p, q, r = sig.nu_rad_s
+        f = (q * r, p * r, p * q)
+        w1, w2 = self._w1, self._w2
+        dw1, dw2 = paper_rates(prm, sig.e_rad_s, f, sig.alpha_e, w1, sig.nu_d_rad_s, sig.nu_d_dot_rad_s2)
+        # Floats only get here when adapting; arrays gate each flight by its own flag.
+        k = dt_s if xp is FLOAT else adapting * dt_s
+        new_w2 = tuple(w2[i] + k * dw2[i] for i in range(3))
+        new_w1 = tuple(w1[i] + k * dw1[i] for i in range(3))
+        if prm.projection:
+            b, lo, hi = prm.w1_bound, prm.inertia_min_kg_m2, prm.inertia_max_kg_m2
+            new_w1 = tuple(xp.clip(x, -b, b) for x in new_w1)
+            new_w2 = tuple(xp.clip(new_w2[i], lo[i], hi[i]) for i in range(3))
+        self._w1, self._w2 = new_w1, new_w2
+
+    # ------------------------------------------------------------------ logging
+    LOG_COLUMNS = {"lyapunov_v": 1}
+
+    def log_values(self, e: Vec3, w1_used: Vec3, w2_used: Vec3, true_w1: Vec3, true_diag_kg_m2: Vec3) -> dict[str, Any]:
+        """The Lyapunov function (28) of the estimates the law used with rate error ``e``,
+        against the truth (component-wise)."""
+        g1, g2 = self.params.gamma1, self.params.gamma2
+        v = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        for i in range(3):
+            d1, d2 = w1_used[i] - true_w1[i], w2_used[i] - true_diag_kg_m2[i]
+            v = v + d1 * d1 / (2 * g1) + d2 * d2 / (2 * g2 * true_diag_kg_m2[i])
+        return {"lyapunov_v": v}

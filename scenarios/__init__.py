@@ -1,0 +1,1 @@
+"""Package data: the shipped scenarios (``quadadapt scenarios`` lists them)."""
