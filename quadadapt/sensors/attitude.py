@@ -19,8 +19,10 @@ with the gyro bias.
 
 Gains: for small errors the tilt obeys θ̈ + k_P·θ̇ + k_I·θ = (gyro noise and bias terms), so
 k_P = 1 rad/s (default) gives a ~1 s correction time constant, long enough to average out the
-accelerometer noise and short against the gyro bias drift, and k_I = 0.1 rad/s² a bias
-estimate with ω_n = √k_I ≈ 0.32 rad/s, ζ = k_P/(2√k_I) ≈ 1.6 (overdamped). PX4's
+accelerometer noise and short against the gyro bias drift, and k_I = 0.25 rad/s² makes the
+loop critically damped (ω_n = √k_I = 0.5 rad/s, ζ = k_P/(2√k_I) = 1): both poles at −0.5/s, so
+an initial error decays like (1 + t/2)·e^{−t/2} (an overdamped choice such as k_I = 0.1 leaves a
+slow pole at −0.11/s). PX4's
 attitude_estimator_q uses weights of the same order (ATT_W_ACC = 0.2, ATT_W_GYRO_BIAS = 0.1).
 """
 
@@ -60,7 +62,7 @@ class MahonyFilter:
         self,
         *,
         kp_rad_s: float = 1.0,
-        ki_rad_s2: float = 0.1,
+        ki_rad_s2: float = 0.25,
         kp_heading_rad_s: float = 1.0,
         gravity_m_s2: float = G_M_S2,
     ) -> None:

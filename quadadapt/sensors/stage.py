@@ -48,6 +48,11 @@ class RealisticSensors(SensorStage):
         mahony_heading: feed the Mahony filter world-x seen in the body from ``orientation``.
         mahony_accel_compensation: take the mocap's acceleration out of the accelerometer's
             reading (only with a mocap).
+        mahony_accel_cutoff_hz: first-order low-pass (per control period) on that acceleration,
+            the raw second difference of the mocap frames being very noisy (σ ≈ √6·σ_p/T²,
+            12 m/s² at 0.5 mm and 100 Hz); None for none. Default 5 Hz: on a 1 m/s circle
+            (1 m/s², 1 rad/s) with all defaults the attitude error measured RMS 0.35°, max 0.9°,
+            against 0.51°/0.89° at 2 Hz, 1.78°/4.2° unfiltered and 5.0°/6.4° uncompensated.
         mocap: position/velocity model, or None for the truth.
         delay_steps: per output field (pos_m, vel_m_s, quat_wxyz, nu_rad_s) a delay in control
             periods; missing fields 0.
@@ -65,6 +70,7 @@ class RealisticSensors(SensorStage):
         orientation: NoisyOrientation | None = None,
         mahony_heading: bool = True,
         mahony_accel_compensation: bool = True,
+        mahony_accel_cutoff_hz: float | None = 5.0,
         mocap: Mocap | None = None,
         delay_steps: Mapping[str, int] | None = None,
     ) -> None:
@@ -81,6 +87,7 @@ class RealisticSensors(SensorStage):
         self.orientation = orientation if orientation is not None else NoisyOrientation()
         self.mahony_heading = bool(mahony_heading)
         self.mahony_accel_compensation = bool(mahony_accel_compensation)
+        self.mahony_accel_cutoff_hz = mahony_accel_cutoff_hz
         self.mocap = mocap
         self.delay_steps = {f: int(delay_steps.get(f, 0)) for f in _FIELDS}
 
@@ -108,6 +115,9 @@ class RealisticSensors(SensorStage):
             self.mocap.reset_flights(g_mocap, t_s, truth.pos_m, truth.vel_m_s)
         # The stack is aligned at rest before the flight: the filter starts at the true attitude.
         self.mahony.reset(truth.quat_wxyz)
+        self._acc_w = np.zeros_like(np.asarray(truth.pos_m, dtype=float))
+        fc = self.mahony_accel_cutoff_hz
+        self._acc_alpha = 1.0 if fc is None else 1.0 - np.exp(-2.0 * np.pi * fc * self.dt_s)
         self._delays = {f: DelayLine(self.delay_steps[f]) for f in _FIELDS}
         for f in _FIELDS:
             self._delays[f].reset(getattr(truth, f))
@@ -133,8 +143,10 @@ class RealisticSensors(SensorStage):
             if self.mahony_heading:
                 heading = rotate_inv(self.orientation.measure(truth.quat_wxyz),
                                      np.broadcast_to(_X, truth.pos_m.shape))
-            acc_w = (self.mocap.accel_m_s2
-                     if self.mahony_accel_compensation and self.mocap is not None else None)
+            acc_w = None
+            if self.mahony_accel_compensation and self.mocap is not None:
+                self._acc_w = self._acc_w + self._acc_alpha * (self.mocap.accel_m_s2 - self._acc_w)
+                acc_w = self._acc_w
             quat = self.mahony.update(gyro, accel, self.dt_s, accel_w_m_s2=acc_w, heading_b=heading)
         raw = {"pos_m": pos, "vel_m_s": vel, "quat_wxyz": quat, "nu_rad_s": gyro}
         self.truth = truth
