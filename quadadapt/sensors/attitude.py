@@ -32,7 +32,7 @@ from typing import Sequence
 
 import numpy as np
 
-from quadadapt.sensors.quat import quat_exp, quat_mul, quat_normalize, rotate_inv
+from quadadapt.sensors.quat import cross, quat_exp, quat_mul, quat_normalize, rotate_inv
 from quadadapt.sensors.rng import BlockNormal, flight_generators
 
 G_M_S2 = 9.81
@@ -100,11 +100,11 @@ class MahonyFilter:
         up_w, _ = _unit(np.broadcast_to(up_w, q[:, 1:].shape))
         meas, ok = _unit(accel_b_m_s2)
         # A free-falling accelerometer (zero reading) has no direction: no correction then.
-        err = np.where(ok, np.cross(meas, rotate_inv(q, up_w)), 0.0)
+        err = np.where(ok, cross(meas, rotate_inv(q, up_w)), 0.0)
         corr = self.kp_rad_s * err
         if heading_b is not None:
             h, h_ok = _unit(heading_b)
-            e_h = np.where(h_ok, np.cross(h, rotate_inv(q, np.broadcast_to(_X, h.shape))), 0.0)
+            e_h = np.where(h_ok, cross(h, rotate_inv(q, np.broadcast_to(_X, h.shape))), 0.0)
             corr = corr + self.kp_heading_rad_s * e_h
             err = err + (self.kp_heading_rad_s / max(self.kp_rad_s, 1e-12)) * e_h
         if self.ki_rad_s2 != 0.0:
