@@ -15,8 +15,8 @@ One discrete model for both, sampled once per call at the period ``dt_s`` given 
   default, doubled there): not a BMI088 figure, an order of magnitude for a MEMS part.
 * ``b_0`` is ``initial_bias`` plus, per flight, ``initial_bias_std`` · N(0, I) (the turn-on bias
   that a calibration at rest before takeoff would leave). Default 0: a real stack calibrates the
-  gyro at rest; set it to the datasheet offsets (BMI088 gyro zero-rate offset ±1 °/s, accel
-  zero-g offset ±20 mg per its datasheet) to model an uncalibrated part.
+  gyro at rest; set it to a datasheet's offsets to model an uncalibrated part (the BMG160 gyro of the
+  same Bosch family lists ±1 °/s zero-rate offset).
 * ``s`` is a per-axis scale-factor error (fraction, e.g. 0.01 for 1 %), default 0.
 
 Random streams: ``reset(n, rng)`` = ``reset_flights(rng.spawn(n))``; each flight's generator is
@@ -36,14 +36,18 @@ from quadadapt.sensors.rng import BlockNormal, child_generators, flight_generato
 _DEG = math.pi / 180.0
 G0_M_S2 = 9.80665
 
-#: Bosch BMI088 gyroscope rate noise density, 0.014 °/s/√Hz (BMI088 data sheet
-#: BST-BMI088-DS001, §1 specification; the same figure for Bosch's BMG160 gyro family).
+# Sources, and how far they were checked (see docs/sensors.md):
+#: Bosch BMI088 gyroscope rate noise density, 0.014 °/s/√Hz (BMI088 data sheet BST-BMI088-DS001,
+#: §1 specification table). The table itself was not re-read for this module; the same
+#: 0.014 °/s/√Hz is printed for Bosch's BMG160 gyro (same sensor family) in Bosch's CISS manual.
 BMI088_GYRO_NOISE_DENSITY_RAD_S_SQRT_HZ = 0.014 * _DEG
-#: BMI088 accelerometer noise density: 160–190 µg/√Hz depending on range in its data sheet; we
-#: take the larger (±24 g range, the one flight stacks pick to avoid clipping under vibration).
+#: BMI088 accelerometer noise density, 160–190 µg/√Hz depending on the range (data sheet §1;
+#: NOT re-checked against the table here). We take 190 µg/√Hz, the top of that span (the wide
+#: ranges flight stacks pick to avoid clipping under vibration are the noisier ones).
 BMI088_ACCEL_NOISE_DENSITY_M_S2_SQRT_HZ = 190e-6 * G0_M_S2
-#: InvenSense MPU-6000 (Product Specification PS-MPU-6000A rev 3.4, §6.1/6.2): gyro rate noise
-#: spectral density 0.005 °/s/√Hz, accelerometer power spectral density 400 µg/√Hz.
+#: InvenSense MPU-6000 (Product Specification PS-MPU-6000A, §6.1/6.2): gyro rate noise spectral
+#: density 0.005 °/s/√Hz, accelerometer noise power spectral density 400 µg/√Hz (NOT re-checked
+#: against the document here).
 MPU6000_GYRO_NOISE_DENSITY_RAD_S_SQRT_HZ = 0.005 * _DEG
 MPU6000_ACCEL_NOISE_DENSITY_M_S2_SQRT_HZ = 400e-6 * G0_M_S2
 #: RotorS (ethz-asl/rotors_simulator, gazebo_imu_plugin.h) defaults, ADIS16448-based:
