@@ -13,10 +13,11 @@ PACKAGE = Path(__file__).resolve().parent.parent / "quadadapt"
 # What each part may import from inside quadadapt (besides itself). Lower layers never import
 # higher ones: parameters and maths → plant → configuration → simulation → results → campaigns
 # → command line.
-LOW = {"errors", "assets"}
+LOW = {"errors", "assets", "seeding"}
 ALLOWED = {
     "errors": set(),
     "assets": set(),
+    "seeding": set(),
     "control": LOW,
     "estimators": LOW | {"control"},
     "sensors": LOW,

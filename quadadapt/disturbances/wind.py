@@ -2,7 +2,7 @@
 
 World frame, z up, m/s. Pure numpy; randomness only from the generators handed to ``reset``
 (``reset(n, rng, dt_s)`` = ``reset_flights(rng.spawn(n), dt_s)``, flight i drawing only from
-its own generator; see :mod:`quadadapt.sensors.rng`). Flights start at t = 0 unless
+its own generator; see :mod:`quadadapt.seeding`). Flights start at t = 0 unless
 ``reset_flights(..., t0_s=...)`` says otherwise.
 
 Dryden turbulence (MIL-F-8785C §3.7.2.2 / MIL-HDBK-1797 Appendix, "Dryden form").
@@ -56,7 +56,7 @@ from typing import Sequence
 import numpy as np
 
 from quadadapt.disturbances.base import Wind
-from quadadapt.sensors.rng import BlockNormal, child_generators, flight_generators
+from quadadapt.seeding import BlockNormal, child_generators, flight_generators
 
 FT_M = 0.3048
 _EPS = 1e-9

@@ -33,7 +33,7 @@ from typing import Sequence
 import numpy as np
 
 from quadadapt.sensors.quat import cross, quat_exp, quat_mul, quat_normalize, rotate_inv
-from quadadapt.sensors.rng import BlockNormal, flight_generators
+from quadadapt.seeding import BlockNormal, flight_generators
 
 G_M_S2 = 9.81
 _UP = np.array([0.0, 0.0, 1.0])

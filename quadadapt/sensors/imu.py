@@ -21,7 +21,7 @@ One discrete model for both, sampled once per call at the period ``dt_s`` given 
 
 Random streams: ``reset(n, rng)`` = ``reset_flights(rng.spawn(n))``; each flight's generator is
 split into two children, [white noise, bias walk], the initial bias is drawn from the bias-walk
-child before its block stream starts (see :mod:`quadadapt.sensors.rng`).
+child before its block stream starts (see :mod:`quadadapt.seeding`).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
-from quadadapt.sensors.rng import BlockNormal, child_generators, flight_generators
+from quadadapt.seeding import BlockNormal, child_generators, flight_generators
 
 _DEG = math.pi / 180.0
 G0_M_S2 = 9.80665
@@ -97,7 +97,7 @@ class InertialSensor:
         self.reset_flights(flight_generators(rng, n), dt_s)
 
     def reset_flights(self, rngs: Sequence[np.random.Generator], dt_s: float) -> None:
-        """Start one flight per generator (see :mod:`quadadapt.sensors.rng`)."""
+        """Start one flight per generator (see :mod:`quadadapt.seeding`)."""
         if dt_s <= 0.0:
             raise ValueError(f"dt_s must be positive, got {dt_s}")
         n = len(rngs)

@@ -35,7 +35,7 @@ from typing import Sequence
 
 import numpy as np
 
-from quadadapt.sensors.rng import BlockNormal, flight_generators
+from quadadapt.seeding import BlockNormal, flight_generators
 
 _EPS_S = 1e-9
 

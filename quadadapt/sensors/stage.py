@@ -29,7 +29,7 @@ from quadadapt.sensors.delay import DelayLine
 from quadadapt.sensors.imu import Accelerometer, Gyro
 from quadadapt.sensors.mocap import Mocap
 from quadadapt.sensors.quat import attitude_error_rad, rotate_inv
-from quadadapt.sensors.rng import child_generators, flight_generators
+from quadadapt.seeding import child_generators, flight_generators
 
 _FIELDS = ("pos_m", "vel_m_s", "quat_wxyz", "nu_rad_s")
 _ATTITUDE_SOURCES = ("mahony", "noisy", "truth")
