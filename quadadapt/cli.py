@@ -9,13 +9,16 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 from quadadapt.errors import QuadadaptError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_SIGINT, EXIT_SIGTERM = 130, 143
 
 
 class _Parser(argparse.ArgumentParser):
@@ -45,6 +48,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     summary = run_scenario(scenario, out, progress if sys.stderr.isatty() else None)
     if sys.stderr.isatty():
         sys.stderr.write("\r" + " " * 30 + "\r")
+    if summary.get("interrupted"):
+        print(f"interrupted ({summary['interrupted']}) at t = {summary['sim_time_s']:.3f} s of {duration:g} s; "
+              f"partial run written to {out} (status: interrupted)", file=sys.stderr)
+        return EXIT_SIGTERM if summary["interrupted"] == "SIGTERM" else EXIT_SIGINT
     recording = str(out / RECORDING) if "recording" in summary["files"] else None
     print(format_table(summary, recording))
     print(f"run folder: {out}")
@@ -71,17 +78,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_compare(args: argparse.Namespace) -> int:
     from quadadapt.results.compare import compare, render
 
-    print(render(compare(args.runs), args.format), end="")
-    return EXIT_OK
+    result = compare(args.runs)
+    for bad in result["unreadable"]:
+        print(f"error: {bad['reason']}", file=sys.stderr)
+    if result["runs"]:
+        print(render(result, args.format), end="")
+    return EXIT_BAD_INPUT if result["unreadable"] else EXIT_OK
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
     from quadadapt.results.figures import make_figures
 
-    manifest = make_figures(args.run)
-    for name, entry in manifest["figures"].items():
-        print(f"{Path(args.run) / 'figures' / entry['file']}")
-    return EXIT_OK
+    worst = EXIT_OK
+    for run in args.runs:
+        try:
+            manifest = make_figures(run)
+        except QuadadaptError as exc:  # one line per unreadable folder, then the others
+            print(f"error: {exc}", file=sys.stderr)
+            worst = EXIT_BAD_INPUT
+            continue
+        for name, entry in manifest["figures"].items():
+            print(f"{Path(run) / 'figures' / entry['file']}")
+    return worst
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -185,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.add_argument("--format", choices=("table", "markdown", "json"), default="table")
     cmp.set_defaults(func=_cmd_compare)
     figures = sub.add_parser("figures", help="PNG figures (the paper's Figs. 1-8 and the inertia) from a run folder")
-    figures.add_argument("run", metavar="RUN_DIR")
+    figures.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders (each gets a figures/ folder)")
     figures.set_defaults(func=_cmd_figures)
     bench = sub.add_parser("bench", help="closed-loop cost against plain MuJoCo stepping")
     bench.add_argument("scenarios", nargs="*", help="scenario files (default: every shipped scenario)")
@@ -209,16 +227,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _on_sigterm(signum, frame) -> None:
+    from quadadapt.sim.flight import Interrupted
+
+    raise Interrupted("SIGTERM", EXIT_SIGTERM)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    # MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory; a
+    # flight's warnings are in its MjData and summary already.
+    import mujoco
+
+    previous_warning = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: None)
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        # SIGTERM ends a command the way Ctrl-C does: cleanly, keeping what a flight has.
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
     except QuadadaptError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted (SIGINT)", file=sys.stderr)
+        return EXIT_SIGINT
+    except Exception as exc:  # noqa: BLE001 - Interrupted, without importing the simulator here
+        if type(exc).__name__ == "Interrupted":
+            print(f"interrupted ({exc})", file=sys.stderr)
+            return getattr(exc, "exit_code", EXIT_SIGTERM)
+        raise
     except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    finally:
+        mujoco.set_mju_user_warning(previous_warning)
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

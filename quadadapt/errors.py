@@ -13,3 +13,7 @@ class ParameterError(QuadadaptError):
 
 class ScenarioError(QuadadaptError):
     """A scenario file is missing, malformed, or names an unknown or invalid field."""
+
+
+class OutputError(QuadadaptError):
+    """A run folder or other output cannot be written where asked (checked before flying)."""

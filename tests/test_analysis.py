@@ -107,7 +107,7 @@ def test_compare_output_is_deterministic_and_json(shipped_runs, capsys):
     assert outputs[0] == outputs[1]
     data = json.loads(outputs[0])
     assert [r["scenario"] for r in data["runs"]] == ["identify", "hover"]
-    assert set(data) == {"runs", "baselines", "statistics"}
+    assert set(data) == {"runs", "baselines", "statistics", "unreadable"}
     assert data["statistics"]["adaptive_runs"] == 2
     assert main(["compare", *runs, "--format", "markdown"]) == 0
     assert capsys.readouterr().out.count("| axis |") >= 2

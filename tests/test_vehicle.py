@@ -197,6 +197,23 @@ def test_motor_lag_reaches_63_percent_at_tau():
     assert fraction == pytest.approx(1 - math.exp(-1), abs=0.02)
 
 
+@pytest.mark.parametrize("integrator", ["euler", "rk4", "implicit", "implicitfast"])
+def test_motor_lag_is_the_first_order_lag_for_every_integrator(integrator):
+    """The motor state follows f + (f0 − f)·exp(−t/τ) for a held command, with the control
+    period's step (RK4 once ran τ + h/2 with filterexact: 20.25 ms for 20 ms)."""
+    tau, h = 0.02, 5e-4
+    vehicle = build_model(rotors=RotorParams(mode="limited", tau_m_s=tau), timestep_s=h, integrator=integrator)
+    data = vehicle.new_data("hover")
+    vehicle.model.opt.gravity[:] = 0.0
+    f0 = float(data.act[vehicle.rotor_act_adr[0]])
+    target = f0 + 1.5
+    vehicle.set_rotor_thrusts(data, np.full(4, target))
+    for k in range(1, 121):
+        mujoco.mj_step(vehicle.model, data)
+        expected = target + (f0 - target) * math.exp(-k * h / tau)
+        assert data.act[vehicle.rotor_act_adr[0]] == pytest.approx(expected, abs=1e-8), k
+
+
 def test_out_of_range_commands_are_clipped_and_reported():
     vehicle = build_model(rotors=RotorParams(mode="limited", f_max_n=3.0, tau_m_s=0.0))
     data = vehicle.new_data("hover")
@@ -260,3 +277,19 @@ def test_shipped_xml_is_the_nominal_vehicle():
         np.testing.assert_allclose(getattr(shipped, name), getattr(built, name), atol=1e-12, err_msg=name)
     positions, _ = rotor_layout(0.205)
     np.testing.assert_allclose(shipped.site_pos[[shipped.site(n).id for n in ROTORS]], positions, atol=1e-15)
+
+
+def test_model_xml_is_the_model_that_flew():
+    """model.xml re-read compiles to the same model, to 1e-12 in every floating-point field."""
+    vehicle = build_model(None, Perturbation(inertia_scale=(1.4, 1.3, 0.7), products_kg_m2=(1e-4, 2e-5, -3e-5),
+                                             com_offset_m=(0.01, -0.003, 0.002), mass_scale=1.1),
+                          RotorParams(tau_m_s=0.023), timestep_s=3e-4)
+    again = mujoco.MjModel.from_xml_string(vehicle.to_xml())
+    compared = 0
+    for name in dir(vehicle.model):
+        a = getattr(vehicle.model, name, None)
+        if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.size:
+            np.testing.assert_allclose(getattr(again, name), a, rtol=0, atol=1e-12, err_msg=name)
+            compared += 1
+    assert compared > 50
+    assert again.opt.timestep == vehicle.model.opt.timestep

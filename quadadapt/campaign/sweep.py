@@ -22,6 +22,7 @@ import difflib
 import itertools
 import json
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -333,14 +334,39 @@ def run_sweep(
     return info
 
 
+DASK_CONNECT_TIMEOUT_S = 5.0
+
+
 def dask_client(scheduler: str | None, workers: int | None):
     """A client for ``--scheduler ADDRESS`` or a local cluster of ``--workers N`` processes."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
         raise ScenarioError("sweep: Dask is not installed; pip install -e '.[dask]'") from None
-    if scheduler:
-        return Client(scheduler)
+    if scheduler is not None:
+        if not scheduler.strip():
+            raise ScenarioError("--scheduler: empty address; give host:port (or tcp://host:port), or use --workers N")
+        # Dask's own timeout covers connecting, not a listener that accepts and never answers:
+        # connect in a daemon thread and give up on it after the same time.
+        box: dict[str, Any] = {}
+
+        def connect() -> None:
+            try:
+                box["client"] = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S)
+            except BaseException as exc:  # noqa: BLE001 - reported below, in the caller's thread
+                box["error"] = exc
+
+        thread = threading.Thread(target=connect, daemon=True)
+        thread.start()
+        thread.join(DASK_CONNECT_TIMEOUT_S + 2.0)
+        if "client" in box:
+            return box["client"]
+        exc = box.get("error")
+        detail = "no answer" if exc is None else (str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__)
+        raise ScenarioError(f"--scheduler {scheduler[:80]!r}: no Dask scheduler answered within "
+                            f"{DASK_CONNECT_TIMEOUT_S:g} s ({detail})")
+    if workers is None or workers < 1:
+        raise ScenarioError(f"--workers: must be at least 1, got {workers}")
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None)
     return Client(cluster)

@@ -282,7 +282,65 @@ class Vehicle:
         return data.actuator_force[self.rotor_ids].copy()
 
     def to_xml(self) -> str:
-        return self.spec.to_xml()
+        """The compiled model as MJCF at full precision (MjSpec.to_xml writes 6 significant
+        digits, so a model re-read from it differs by ~1e-7): every number this builder sets is
+        rewritten from the compiled model with 17 digits."""
+        return exact_xml(self.spec.to_xml(), self.model)
+
+
+def _digits(values) -> str:
+    return " ".join(f"{float(v):.17g}" for v in np.atleast_1d(values))
+
+
+def exact_xml(xml: str, model: mujoco.MjModel) -> str:
+    """Rewrite the numbers of named elements (and the options and keyframes) of ``xml`` from the
+    compiled ``model`` at full precision. Attributes keep the count of numbers they had."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(xml)
+
+    def put(elem, attr: str, values) -> None:
+        if attr in elem.attrib:
+            count = len(elem.attrib[attr].split())
+            elem.set(attr, _digits(np.asarray(values).reshape(-1)[:count]))
+
+    option = root.find("option")
+    if option is not None:
+        put(option, "timestep", model.opt.timestep)
+        put(option, "gravity", model.opt.gravity)
+    obj = mujoco.mjtObj
+    for body in root.iter("body"):
+        b = mujoco.mj_name2id(model, obj.mjOBJ_BODY, body.get("name", ""))
+        if b < 0:
+            continue
+        put(body, "pos", model.body_pos[b])
+        put(body, "quat", model.body_quat[b])
+        inertial = body.find("inertial")
+        if inertial is not None:
+            put(inertial, "pos", model.body_ipos[b])
+            put(inertial, "quat", model.body_iquat[b])
+            put(inertial, "mass", model.body_mass[b])
+            put(inertial, "diaginertia", model.body_inertia[b])
+    for tag, kind, fields in (("geom", obj.mjOBJ_GEOM, (("pos", "geom_pos"), ("quat", "geom_quat"), ("size", "geom_size"))),
+                              ("site", obj.mjOBJ_SITE, (("pos", "site_pos"), ("quat", "site_quat"), ("size", "site_size")))):
+        for elem in root.iter(tag):
+            i = mujoco.mj_name2id(model, kind, elem.get("name", ""))
+            if i >= 0:
+                for attr, array in fields:
+                    put(elem, attr, getattr(model, array)[i])
+    actuators = root.find("actuator")
+    for elem in actuators if actuators is not None else []:
+        i = mujoco.mj_name2id(model, obj.mjOBJ_ACTUATOR, elem.get("name", ""))
+        if i >= 0:
+            for attr in ("gear", "ctrlrange", "dynprm", "gainprm", "biasprm"):
+                put(elem, attr, getattr(model, f"actuator_{attr}")[i])
+    keyframe = root.find("keyframe")
+    for elem in keyframe if keyframe is not None else []:
+        i = mujoco.mj_name2id(model, obj.mjOBJ_KEY, elem.get("name", ""))
+        if i >= 0:
+            for attr in ("qpos", "qvel", "act", "ctrl"):
+                put(elem, attr, getattr(model, f"key_{attr}")[i])
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def build_model(
@@ -346,7 +404,11 @@ def build_model(
             act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
             act.ctrlrange = [0.0, f_max]
             if rotors.tau_m_s > 0:
-                act.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
+                # filterexact is exact for Euler and the implicit integrators, but RK4 feeds it the
+                # stage-averaged act_dot (an effective τ + h/2); plain filter under RK4 follows
+                # the first-order lag to ~1e-9 (tested for every integrator).
+                exact = integrator != "rk4"
+                act.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT if exact else mujoco.mjtDyn.mjDYN_FILTER
                 act.dynprm[0] = rotors.tau_m_s
             else:
                 act.dyntype = mujoco.mjtDyn.mjDYN_NONE

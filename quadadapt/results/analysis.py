@@ -89,6 +89,7 @@ class OfflineEstimate:
     min_eigenvalue: float
     condition_number: float
     not_excited: tuple[str, ...]
+    unavailable_reason: str | None = None  # why nothing could be fitted (too few samples)
 
 
 def _windowed_information(
@@ -130,11 +131,21 @@ def offline_estimate(
     window_s: float = WINDOW_S,
     max_std_pct: float = MAX_STD_PCT,
 ) -> OfflineEstimate:
-    """Least-squares inertia from a flight log (needs ``t_s``, ``nu_rad_s``, ``rotor_thrust_n``)."""
+    """Least-squares inertia from a flight log (needs ``t_s``, ``nu_rad_s``, ``rotor_thrust_n``).
+    A log of fewer than two samples has no interval to fit: every number is NaN and
+    ``unavailable_reason`` says why."""
     t = log["t_s"]
+    if len(t) < 2:
+        nan3 = np.full(3, np.nan)
+        return OfflineEstimate(nan3, np.full((3, 3), np.nan), math.nan, np.full(3, np.inf), math.nan, math.nan, AXES,
+                               f"the log holds {len(t)} sample(s); a fit needs at least 2")
     phi, y = flight_regressor(log, model, com_m)
     nominal = np.asarray(nominal_inertia_kg_m2, dtype=float)
-    diag, *_ = np.linalg.lstsq(phi[:, :3], y, rcond=None)
+    diag, _, rank_diag, _ = np.linalg.lstsq(phi[:, :3], y, rcond=None)
+    reason = None
+    if rank_diag < 3:  # lstsq would answer 0 for an axis the data say nothing about
+        diag = np.full(3, np.nan)
+        reason = "the flight's rates never separate the three moments (rank-deficient regression)"
     residual = float(np.sqrt(np.mean((phi[:, :3] @ diag - y) ** 2))) if len(y) else math.nan
     full, _, rank, _ = np.linalg.lstsq(phi, y, rcond=None)
     if rank < 6:
@@ -146,7 +157,7 @@ def offline_estimate(
     std = _std_pct(info[None])[0]
     cond = float(eig[-1] / eig[0]) if eig[0] > 0 else math.inf
     not_excited = tuple(a for a, sd in zip(AXES, std) if not sd <= max_std_pct)
-    return OfflineEstimate(diag, tensor, residual, std, float(eig[0]), cond, not_excited)
+    return OfflineEstimate(diag, tensor, residual, std, float(eig[0]), cond, not_excited, reason)
 
 
 def excitation_over_time(
@@ -161,6 +172,8 @@ def excitation_over_time(
     """Excitation accumulated from t = 0, at the end of each window: (t (w,), predicted std %
     per axis (w, 3), smallest eigenvalue of the information matrix (w,))."""
     t = log["t_s"]
+    if len(t) < 2:
+        return np.zeros(0), np.zeros((0, 3)), np.zeros(0)
     phi, _ = flight_regressor(log, model, com_m)
     info = _windowed_information(t, phi[:, :3], np.asarray(nominal_inertia_kg_m2, dtype=float), gyro_noise_rad_s, window_s)
     t_end = t[0] + window_s * (np.arange(len(info)) + 1)
@@ -170,6 +183,8 @@ def excitation_over_time(
 def time_inside_band(t_s: np.ndarray, error_pct: np.ndarray, band_pct: float) -> float | None:
     """The time after which |error| stays within ``band_pct`` to the end of the log, or None
     ("never") when the last sample is outside it."""
+    if len(t_s) == 0:
+        return None
     outside = np.flatnonzero(~(np.abs(error_pct) <= band_pct))
     if len(outside) == 0:
         return float(t_s[0])

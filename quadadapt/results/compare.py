@@ -18,14 +18,36 @@ from quadadapt.results.run_folder import SUMMARY
 AXES = ("Ix", "Iy", "Iz")
 
 
+MAX_SUMMARY_BYTES = 16 * 1024 * 1024
+
+
 def _load(run_dir: str | Path) -> dict[str, Any]:
     path = Path(run_dir) / SUMMARY
     if not path.is_file():
         raise QuadadaptError(f"{run_dir}: not a run folder (no {SUMMARY})")
     try:
-        return json.loads(path.read_text())
+        if path.stat().st_size > MAX_SUMMARY_BYTES:
+            raise QuadadaptError(f"{path}: larger than {MAX_SUMMARY_BYTES // 2**20} MiB; not a summary")
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError:
+        raise QuadadaptError(f"{path}: not UTF-8 text") from None
     except json.JSONDecodeError as exc:
         raise QuadadaptError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except (OSError, RecursionError) as exc:
+        raise QuadadaptError(f"{path}: cannot be read ({type(exc).__name__})") from None
+    if not isinstance(data, dict):
+        raise QuadadaptError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    return data
+
+
+def _entry(run_dir: str) -> dict[str, Any]:
+    """One run's comparison entry; a summary with missing or mistyped fields is one error line."""
+    s = _load(run_dir)
+    try:
+        return _run_entry(run_dir, s)
+    except (KeyError, IndexError, TypeError, AttributeError) as exc:
+        what = f"missing field {exc.args[0]!r}" if isinstance(exc, KeyError) else f"malformed ({type(exc).__name__})"
+        raise QuadadaptError(f"{Path(run_dir) / SUMMARY}: not a quadadapt run summary: {what}"[:300]) from None
 
 
 def _run_entry(run_dir: str, s: dict[str, Any]) -> dict[str, Any]:
@@ -64,21 +86,38 @@ def _run_entry(run_dir: str, s: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _stats(values: list[float]) -> dict[str, float]:
-    return {"median": statistics.median(values), "worst": max(values)}
+def _stats(values: list[float | None]) -> dict[str, float | None]:
+    known = [v for v in values if v is not None]
+    if not known:
+        return {"median": None, "worst": None}
+    return {"median": statistics.median(known), "worst": max(known)}
+
+
+def _abs(x: float | None) -> float | None:
+    return None if x is None else abs(x)
+
+
+def _n(x: float | None, spec: str) -> str:
+    return "n/a" if x is None else format(x, spec)
 
 
 def compare(run_dirs: list[str]) -> dict[str, Any]:
-    """The comparison of run folders as a JSON-ready dict."""
+    """The comparison of run folders as a JSON-ready dict. A folder that cannot be read is
+    listed under ``unreadable`` with its one-line reason, and the others are compared."""
     if not run_dirs:
         raise QuadadaptError("compare: give at least one run folder")
-    runs = [_run_entry(d, _load(d)) for d in run_dirs]
+    runs, unreadable = [], []
+    for d in run_dirs:
+        try:
+            runs.append(_entry(d))
+        except QuadadaptError as exc:
+            unreadable.append({"run": str(d), "reason": str(exc)})
     adaptive = [r for r in runs if r["variant"] == "adaptive"]
     stats: dict[str, Any] = {"runs": len(runs), "adaptive_runs": len(adaptive)}
     if adaptive:
-        stats["abs_error_pct"] = {a: _stats([abs(r["axes"][a]["error_pct"]) for r in adaptive]) for a in AXES}
-        stats["abs_offline_error_pct"] = {a: _stats([abs(r["axes"][a]["offline_error_pct"]) for r in adaptive]) for a in AXES}
-        stats["converged_fraction"] = {a: sum(r["axes"][a]["converged"] for r in adaptive) / len(adaptive) for a in AXES}
+        stats["abs_error_pct"] = {a: _stats([_abs(r["axes"][a]["error_pct"]) for r in adaptive]) for a in AXES}
+        stats["abs_offline_error_pct"] = {a: _stats([_abs(r["axes"][a]["offline_error_pct"]) for r in adaptive]) for a in AXES}
+        stats["converged_fraction"] = {a: sum(bool(r["axes"][a]["converged"]) for r in adaptive) / len(adaptive) for a in AXES}
         stats["position_rmse_m"] = _stats([r["position_rmse_m"] for r in adaptive])
     by_scenario: dict[str, list[dict[str, Any]]] = {}
     for r in runs:
@@ -92,7 +131,7 @@ def compare(run_dirs: list[str]) -> dict[str, Any]:
         for name, group in by_scenario.items()
         if len({r["variant"] for r in group}) > 1
     ]
-    return {"runs": runs, "baselines": baselines, "statistics": stats}
+    return {"runs": runs, "baselines": baselines, "statistics": stats, "unreadable": unreadable}
 
 
 def _fmt_t(t: float | None) -> str:
@@ -101,7 +140,7 @@ def _fmt_t(t: float | None) -> str:
 
 def _final_cell(axis: dict[str, Any]) -> str:
     mark = {True: "", False: " (not converged)", None: " (fixed)"}[axis["converged"]]
-    return f"{axis['final_kg_m2']:.6f}{mark}"
+    return f"{_n(axis['final_kg_m2'], '.6f')}{mark}"
 
 
 def render(result: dict[str, Any], fmt: str) -> str:
@@ -113,17 +152,17 @@ def render(result: dict[str, Any], fmt: str) -> str:
     for r in result["runs"]:
         title = f"{r['run']}: {r['scenario']}, {r['variant']}, {r['status']}"
         rows = [
-            [a, f"{v['true_kg_m2']:.6f}", f"{v['initial_kg_m2']:.6f}", _final_cell(v), f"{v['error_pct']:+.2f}",
-             f"{v['offline_kg_m2']:.6f}", f"{v['offline_error_pct']:+.2f}", _fmt_t(v["time_within_5pct_s"]),
-             _fmt_t(v["time_within_2pct_s"]), f"{'yes' if v['excited'] else 'NO'} ({v['predicted_std_pct']:.2g})"]
+            [a, _n(v['true_kg_m2'], ".6f"), _n(v['initial_kg_m2'], ".6f"), _final_cell(v), _n(v['error_pct'], "+.2f"),
+             _n(v['offline_kg_m2'], ".6f"), _n(v['offline_error_pct'], "+.2f"), _fmt_t(v["time_within_5pct_s"]),
+             _fmt_t(v["time_within_2pct_s"]), f"{'yes' if v['excited'] else 'NO'} ({_n(v['predicted_std_pct'], '.2g')})"]
             for a, v in r["axes"].items()
         ]
         lines += [f"### {title}", ""] if md else [title]
         lines += _table(header, rows, md)
         w1 = r["w1"]
-        fmt3 = lambda xs: "[" + ", ".join(f"{x:+.3f}" for x in xs) + "]"  # noqa: E731
+        fmt3 = lambda xs: "[" + ", ".join(_n(x, "+.3f") for x in xs) + "]"  # noqa: E731
         lines.append(f"{'' if md else '  '}Ŵ1 {fmt3(w1['estimate'])} vs true {fmt3(w1['true'])}; implied by the inertia estimate {fmt3(w1['implied_by_inertia_estimate'])}")
-        lines.append(f"{'' if md else '  '}position RMSE {r['position_rmse_m']:.4f} m")
+        lines.append(f"{'' if md else '  '}position RMSE {_n(r['position_rmse_m'], '.4f')} m")
         for w in r["warnings"]:
             lines.append(f"{'- ' if md else '  '}warning: {w}")
         lines.append("")
@@ -133,16 +172,16 @@ def render(result: dict[str, Any], fmt: str) -> str:
         rows = []
         for b in result["baselines"]:
             for key, label in (("position_rmse_m", "position RMSE (m)"), ("rate_error_rms_rad_s", "rate error RMS (rad/s)")):
-                rows.append([b["scenario"], label] + [f"{b[key][v]:.4f}" if v in b[key] else "-" for v in variants])
+                rows.append([b["scenario"], label] + [_n(b[key][v], ".4f") if v in b[key] else "-" for v in variants])
         lines += _table(["scenario", "metric", *variants], rows, md) + [""]
     st = result["statistics"]
     if st.get("adaptive_runs", 0) > 1:
         lines.append("### Over the adaptive runs" if md else f"over the {st['adaptive_runs']} adaptive runs")
-        rows = [[a, f"{st['abs_error_pct'][a]['median']:.2f}", f"{st['abs_error_pct'][a]['worst']:.2f}",
-                 f"{st['abs_offline_error_pct'][a]['median']:.2f}", f"{st['abs_offline_error_pct'][a]['worst']:.2f}",
+        rows = [[a, _n(st['abs_error_pct'][a]['median'], ".2f"), _n(st['abs_error_pct'][a]['worst'], ".2f"),
+                 _n(st['abs_offline_error_pct'][a]['median'], ".2f"), _n(st['abs_offline_error_pct'][a]['worst'], ".2f"),
                  f"{100 * st['converged_fraction'][a]:.0f} %"] for a in AXES]
         lines += _table(["axis", "|error| median %", "worst %", "offline median %", "worst %", "converged"], rows, md)
-        lines.append(f"position RMSE median {st['position_rmse_m']['median']:.4f} m, worst {st['position_rmse_m']['worst']:.4f} m")
+        lines.append(f"position RMSE median {_n(st['position_rmse_m']['median'], '.4f')} m, worst {_n(st['position_rmse_m']['worst'], '.4f')} m")
     return "\n".join(lines).rstrip() + "\n"
 
 

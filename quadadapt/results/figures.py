@@ -8,6 +8,7 @@ data limits of each of its axes, so that a reader (or a test) can check what was
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -50,8 +51,17 @@ def make_figures(run_dir: str | Path) -> dict[str, Any]:
     if not (run / SUMMARY).is_file():
         raise QuadadaptError(f"{run_dir}: not a run folder (no {SUMMARY})")
     plt = _pyplot()
-    summary = json.loads((run / SUMMARY).read_text())
-    log = load_log(run)
+    try:
+        summary = json.loads((run / SUMMARY).read_bytes().decode("utf-8"))
+        log = load_log(run)
+        if not isinstance(summary, dict) or len(log.get("t_s", ())) < 2:
+            raise ValueError("fewer than two logged samples or a summary that is not an object")
+        missing = [k for k in ("inertia_true_kg_m2", "w1_true") if k not in summary]
+        missing += [k for k in ("nu_rad_s", "euler_rad", "pos_m", "w2_hat_kg_m2") if k not in log]
+        if missing:
+            raise ValueError(f"missing {', '.join(missing)}")
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise QuadadaptError(f"{run_dir}: cannot draw figures: {str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__}") from None
     t = log["t_s"]
     true_i = np.array(summary["inertia_true_kg_m2"])
     true_w1 = np.array(summary["w1_true"])

@@ -75,15 +75,21 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
             warnings.append(f"I{axis} estimate did not converge: final error {error_pct[i]:+.3g} %, not inside ±2 % at the end")
     if diverged:
         warnings.append(f"diverged at t = {result.diverged_at_s:.3f} s: {result.diverged_reason}")
+    if offline.unavailable_reason:
+        warnings.append(f"no offline fit: {offline.unavailable_reason}")
+    if result.interrupted:
+        warnings.append(f"interrupted at t = {result.sim_time_s:.3f} s ({result.interrupted}): the flight is incomplete")
     expectations = evaluate_expectations(scenario, metrics, diverged)
-    passed = all(e["passed"] for e in expectations)
-    status = "diverged" if diverged else ("ok" if passed else "expectations-failed")
-    return {
+    passed = all(e["passed"] for e in expectations) and not result.interrupted
+    status = "interrupted" if result.interrupted else "diverged" if diverged else ("ok" if passed else "expectations-failed")
+    return strict_json({
         "scenario": scenario.name,
         "status": status,
         "expectations_passed": passed,
         "diverged_reason": result.diverged_reason,
         "diverged_at_s": result.diverged_at_s,
+        "interrupted": result.interrupted,
+        "duration_s": scenario.simulation.duration_s,
         "variant": scenario.controller.variant,
         "seed": scenario.seed,
         "sim_time_s": result.sim_time_s,
@@ -110,6 +116,7 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         "offline_inertia_error_pct": _list(offline_error),
         "offline_inertia_tensor_kg_m2": [_list(row) for row in offline.tensor_kg_m2],
         "offline_residual_rms_nm_s": offline.residual_rms_nm_s,
+        "offline_unavailable_reason": offline.unavailable_reason,
         "excitation": {
             "predicted_std_pct": _list(offline.predicted_std_pct),
             "information_min_eigenvalue": offline.min_eigenvalue,
@@ -128,23 +135,66 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         "saturated_fraction": metrics["saturated_fraction"],
         "warnings": warnings,
         "expectations": expectations,
-    }
+    })
+
+
+# Why a summary number is undefined (JSON null), by the start of its dotted path.
+_UNDEFINED = (
+    ("excitation.predicted_std_pct", "infinite: the flight's information matrix is singular along this axis"),
+    ("excitation.information_condition_number", "infinite: the information matrix is singular"),
+    ("excitation.information_min_eigenvalue", "no interval to accumulate information over"),
+    ("offline_inertia_tensor_kg_m2", "the data cannot separate the six tensor entries"),
+    ("offline_", "no offline fit (see offline_unavailable_reason)"),
+    ("inertia_error_pct", "the estimate is not a finite number"),
+    ("max_rotor_thrust_n", "no control update ran"),
+)
+
+
+def strict_json(summary: dict[str, Any]) -> dict[str, Any]:
+    """The summary with every NaN/Infinity replaced by null (strict JSON parsers reject those
+    tokens) and ``undefined`` mapping each such path to the reason."""
+    undefined: dict[str, str] = {}
+
+    def walk(value: Any, path: str) -> Any:
+        if isinstance(value, dict):
+            return {k: walk(v, f"{path}.{k}" if path else k) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [walk(v, f"{path}[{i}]") for i, v in enumerate(value)]
+        if isinstance(value, (float, np.floating)) and not math.isfinite(value):
+            reason = next((why for prefix, why in _UNDEFINED if path.startswith(prefix)), "not a finite number")
+            undefined[path] = f"{reason} ({float(value)})"
+            return None
+        if isinstance(value, np.generic):
+            return value.item()
+        return value
+
+    out = walk(summary, "")
+    out["undefined"] = undefined
+    return out
+
+
+def _fmt(value: Any, spec: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        width = "".join(c for c in spec.split(".")[0] if c.isdigit())
+        return "n/a".rjust(int(width)) if width else "n/a"
+    return format(value, spec)
 
 
 def format_table(summary: dict[str, Any], recording: str | None) -> str:
     """The short table ``quadadapt run`` ends with."""
     lines = [f"scenario {summary['scenario']}: {summary['status']}"
-             + (f" at t = {summary['diverged_at_s']:.3f} s ({summary['diverged_reason']})" if summary["diverged_reason"] else "")]
+             + (f" at t = {summary['diverged_at_s']:.3f} s ({summary['diverged_reason']})" if summary["diverged_reason"] else "")
+             + (f" at t = {summary['sim_time_s']:.3f} s of {summary['duration_s']:g} s" if summary.get("interrupted") else "")]
     lines.append(f"{'axis':<5}{'true kg·m²':>13}{'initial':>13}{'final':>13}{'error %':>10}{'offline':>13}{'error %':>10}")
     for i, axis in enumerate(("Ix", "Iy", "Iz")):
         lines.append(
-            f"{axis:<5}{summary['inertia_true_kg_m2'][i]:>13.6f}{summary['inertia_initial_estimate_kg_m2'][i]:>13.6f}"
-            f"{summary['inertia_final_estimate_kg_m2'][i]:>13.6f}{summary['inertia_error_pct'][i]:>+10.2f}"
-            f"{summary['offline_inertia_kg_m2'][i]:>13.6f}{summary['offline_inertia_error_pct'][i]:>+10.2f}"
+            f"{axis:<5}{_fmt(summary['inertia_true_kg_m2'][i], '>13.6f')}{_fmt(summary['inertia_initial_estimate_kg_m2'][i], '>13.6f')}"
+            f"{_fmt(summary['inertia_final_estimate_kg_m2'][i], '>13.6f')}{_fmt(summary['inertia_error_pct'][i], '>+10.2f')}"
+            f"{_fmt(summary['offline_inertia_kg_m2'][i], '>13.6f')}{_fmt(summary['offline_inertia_error_pct'][i], '>+10.2f')}"
         )
     lines.append(
-        f"position RMSE {summary['position_rmse_m']:.4f} m, final error {summary['position_error_final_m']:.4f} m, "
-        f"saturated {100 * summary['saturated_fraction']:.1f}% of updates"
+        f"position RMSE {_fmt(summary['position_rmse_m'], '.4f')} m, final error {_fmt(summary['position_error_final_m'], '.4f')} m, "
+        f"saturated {_fmt(100 * summary['saturated_fraction'], '.1f')}% of updates"
     )
     lines.append(
         f"{summary['sim_time_s']:.2f} s simulated in {summary['wall_time_s']:.2f} s wall "

@@ -63,6 +63,15 @@ class FlightResult:
     diverged_reason: str | None = None
     diverged_at_s: float | None = None
     stats: dict[str, float] = field(default_factory=dict)
+    interrupted: str | None = None  # what stopped an incomplete flight (SIGINT, SIGTERM)
+
+
+class Interrupted(Exception):
+    """Raised (by a signal handler) to stop a flight early; the flight keeps what it has."""
+
+    def __init__(self, signal_name: str, exit_code: int) -> None:
+        super().__init__(signal_name)
+        self.signal_name, self.exit_code = signal_name, exit_code
 
 
 class Flight:
@@ -155,20 +164,25 @@ class Flight:
     def run(self, progress: Callable[[float], None] | None = None) -> FlightResult:
         """Fly the scenario to its duration or until it diverges."""
         model, data = self.model, self.data
-        reason, at = None, None
+        reason, at, interrupted = None, None, None
         start = time.perf_counter()
-        with control_callback(self):
-            for k in range(self.n_updates):
-                self._armed = True
-                mujoco.mj_step(model, data, nstep=self.steps_per_control)
-                if self._armed:
-                    raise RuntimeError("the control callback did not run during mj_step")
-                reason = self._divergence()
-                if reason is not None:
-                    at = data.time
-                    break
-                if progress is not None and k % self._progress_every == 0:
-                    progress(data.time)
+        try:
+            with control_callback(self):
+                for k in range(self.n_updates):
+                    self._armed = True
+                    mujoco.mj_step(model, data, nstep=self.steps_per_control)
+                    if self._armed:
+                        raise RuntimeError("the control callback did not run during mj_step")
+                    reason = self._divergence()
+                    if reason is not None:
+                        at = data.time
+                        break
+                    if progress is not None and k % self._progress_every == 0:
+                        progress(data.time)
+        except KeyboardInterrupt:
+            interrupted = "SIGINT"
+        except Interrupted as exc:
+            interrupted = exc.signal_name
         wall = time.perf_counter() - start
         q0 = self._q0
         final_error = float(np.linalg.norm(self.trajectory(data.time).pos_m - data.qpos[q0:q0 + 3]))
@@ -187,6 +201,7 @@ class Flight:
             diverged_reason=reason,
             diverged_at_s=at,
             stats=self.recorder.stats(0, final_error),
+            interrupted=interrupted,
         )
 
 

@@ -1,0 +1,179 @@
+"""Nothing crashes, nothing is lost: short and diverged flights keep their summary, run folders
+are atomic, signals end a run cleanly, output problems are one line before flying."""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from quadadapt.cli import main
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def _strict(path: Path) -> dict:
+    def refuse(token):
+        raise ValueError(f"non-strict JSON token {token}")
+
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def _write(tmp_path: Path, text: str, name: str = "s.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def _cli(args: list[str], **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "quadadapt", *args], capture_output=True, text=True, timeout=120,
+                          cwd=kwargs.pop("cwd", REPO), **kwargs)
+
+
+@pytest.mark.parametrize("case,text", [
+    ("one_period", "simulation: {duration_s: 0.001}\nlogging: {rate_hz: 100, rerun: false}\n"),
+    ("log_once", "simulation: {duration_s: 0.5}\nlogging: {rate_hz: 1, rerun: false}\n"),
+    ("diverges_at_once", "controller: {kp: 1.0e+5, kd: 1.0e+4}\nsimulation: {max_position_error_m: 1.0e-6}\n"
+                         "initial_state: {position_m: [0.1, 0, 1]}\nlogging: {rerun: true}\n"),
+])
+def test_a_flight_with_fewer_than_two_samples_keeps_its_summary(tmp_path, capsys, case, text):
+    out = tmp_path / "run"
+    code = main(["run", str(_write(tmp_path, f"name: {case}\n" + text)), "--out", str(out)])
+    summary = _strict(out / "summary.json")
+    assert code in (0, 1)
+    assert summary["offline_unavailable_reason"] or summary["status"] in ("ok", "expectations-failed")
+    if case == "diverges_at_once":
+        assert summary["status"] == "diverged" and summary["diverged_at_s"] is not None
+        assert code == 1
+    assert (out / "flight.npz").is_file()
+
+
+def test_summary_is_strict_json_with_reasons_for_nulls(tmp_path):
+    out = tmp_path / "run"
+    path = _write(tmp_path, "name: still\nsimulation: {duration_s: 0.3}\nlogging: {rerun: false}\n")
+    main(["run", str(path), "--out", str(out)])
+    summary = _strict(out / "summary.json")
+    assert summary["undefined"], "a hover from rest has undefined excitation numbers"
+    for dotted, reason in summary["undefined"].items():
+        assert reason and "(" in reason, dotted
+
+
+def test_rerun_into_an_existing_folder_replaces_it_whole(tmp_path):
+    out = tmp_path / "run"
+    main(["run", str(_write(tmp_path, "name: first\nsimulation: {duration_s: 0.2}\nlogging: {rerun: false}\n")), "--out", str(out)])
+    (out / "stale.txt").write_text("from the first run")
+    main(["run", str(_write(tmp_path, "name: second\nsimulation: {duration_s: 0.2}\nlogging: {rerun: false}\n", "b.yaml")),
+          "--out", str(out)])
+    assert _strict(out / "summary.json")["scenario"] == "second"
+    assert not (out / "stale.txt").exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_a_failed_rerun_leaves_the_earlier_run_untouched(tmp_path):
+    out = tmp_path / "run"
+    main(["run", str(_write(tmp_path, "name: first\nsimulation: {duration_s: 0.2}\nlogging: {rerun: false}\n")), "--out", str(out)])
+    before = (out / "summary.json").read_text()
+    bad = _write(tmp_path, "name: second\ncontroller: {alpah: 3}\n", "bad.yaml")
+    assert main(["run", str(bad), "--out", str(out)]) == 2
+    assert (out / "summary.json").read_text() == before
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_ends_a_flight_cleanly_and_marks_it_interrupted(tmp_path, sig, code):
+    out = tmp_path / "run"
+    path = _write(tmp_path, "name: long\nsimulation: {duration_s: 300}\nlogging: {rerun: false}\n")
+    proc = subprocess.Popen([sys.executable, "-m", "quadadapt", "run", str(path), "--out", str(out)], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not any(p.name.startswith(".run.partial") for p in tmp_path.iterdir()):
+        time.sleep(0.05)
+    time.sleep(1.0)  # well inside the flight
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    assert "Traceback" not in stderr
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "interrupted" in lines[0], stderr
+    summary = _strict(out / "summary.json")
+    assert summary["status"] == "interrupted" and 0 < summary["sim_time_s"] < 300
+    assert summary["expectations_passed"] is False
+
+
+def test_out_that_is_a_file_is_refused_before_flying(tmp_path):
+    target = tmp_path / "taken"
+    target.write_text("not a folder")
+    done = _cli(["run", "identify", "--out", str(target)])
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and "not a folder" in done.stderr
+    assert "flying" not in done.stdout or "simulated" not in done.stdout
+
+
+def test_a_name_too_long_is_refused_before_flying(tmp_path):
+    done = _cli(["run", "identify", "--out", str(tmp_path / ("x" * 250))])
+    assert done.returncode == 2 and "too long" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_a_full_disk_is_one_line_and_leaves_no_half_folder(tmp_path):
+    """RLIMIT_FSIZE makes every write beyond 4 kB fail as a full disk would."""
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a failed write, not a killed process
+
+    path = _write(tmp_path, "name: big\nsimulation: {duration_s: 3}\nlogging: {rate_hz: 1000, rerun: false}\n")
+    done = subprocess.run([sys.executable, "-m", "quadadapt", "run", str(path), "--out", str(tmp_path / "run")],
+                          capture_output=True, text=True, timeout=120, preexec_fn=limit, cwd=tmp_path)
+    assert done.returncode == 2, done.stderr
+    assert "Traceback" not in done.stderr and done.stderr.count("\n") == 1, done.stderr
+    assert "could not write" in done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.yaml"] or not (tmp_path / "run").exists()
+    assert not any(p.name.startswith(".run") for p in tmp_path.iterdir())
+
+
+def test_no_mujoco_log_file_in_the_working_directory(tmp_path):
+    path = _write(tmp_path, "name: diverge\ncontroller: {kp: 1.0e+4, kd: 1.0e+3}\ninitial_state: {position_m: [1, 0, 1]}\n"
+                            "simulation: {max_position_error_m: 1000, max_body_rate_rad_s: 1.0e+9, max_tilt_deg: 180, "
+                            "duration_s: 2}\nlogging: {rerun: false}\n")
+    _cli(["run", str(path), "--out", str(tmp_path / "run")], cwd=tmp_path)
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_compare_and_figures_report_each_unreadable_folder_and_go_on(tmp_path, shipped_runs, capsys):
+    _, _, good = shipped_runs("hover")
+    bad = {}
+    for name, content in {"empty_object": "{}", "null": "null", "not_json": "{nope", "binary": b"\xff\xfe\x00\x01",
+                          "missing_keys": '{"status": "ok"}', "utf16": '{"a": 1}'.encode("utf-16")}.items():
+        folder = tmp_path / name
+        folder.mkdir()
+        (folder / "summary.json").write_bytes(content if isinstance(content, bytes) else content.encode())
+        bad[name] = folder
+    truncated = tmp_path / "truncated"
+    truncated.mkdir()
+    (truncated / "summary.json").write_text((good / "summary.json").read_text())
+    (truncated / "flight.npz").write_bytes((good / "flight.npz").read_bytes()[:500])
+    missing = tmp_path / "no_folder"
+    args = [str(good), *map(str, bad.values()), str(missing)]
+    code = main(["compare", *args])
+    out, err = capsys.readouterr()
+    assert code == 2
+    assert str(good) in out
+    assert len(err.strip().splitlines()) == len(bad) + 1 and "Traceback" not in err
+    code = main(["figures", str(truncated), *map(str, bad.values()), str(good)])
+    out, err = capsys.readouterr()
+    assert code == 2 and "fig1" in out
+    assert len(err.strip().splitlines()) == len(bad) + 1
+
+
+def test_dask_unreachable_scheduler_is_one_line_in_seconds(tmp_path):
+    start = time.time()
+    done = _cli(["sweep", "sweeps/small.yaml", "--scheduler", "127.0.0.1:1", "--out", str(tmp_path / "sw")])
+    assert done.returncode == 2 and "no Dask scheduler answered" in done.stderr and "Traceback" not in done.stderr
+    assert time.time() - start < 30
+    for bad in (["--workers", "0"], ["--scheduler", ""]):
+        done = _cli(["sweep", "sweeps/small.yaml", *bad, "--out", str(tmp_path / "sw")])
+        assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
