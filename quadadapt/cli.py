@@ -1,4 +1,4 @@
-"""Command line: ``quadadapt run | validate | compare | figures``.
+"""Command line: ``quadadapt run | validate | schema | compare | figures | bench | sweep``.
 
 Exit codes: 0 the scenario's expectations hold (or every file is valid), 1 they do not,
 2 bad input (one line on stderr, no traceback).
@@ -129,15 +129,18 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .scenario import load_scenario
-
-    from .sweep import Sweep, is_sweep_file
+    """Each file as the command that takes it would see it: a scenario as ``run`` does, a sweep
+    as ``sweep`` does (every flight validated, the batch rules applied), without flying."""
+    from .config import load_scenario
+    from .config.sweepfile import is_sweep_file
+    from .sweep import Sweep
 
     worst = EXIT_OK
     for path in args.scenarios:
         try:
             if is_sweep_file(path):
                 sweep = Sweep(path)
+                sweep.check_batchable()
                 print(f"ok: {path} (sweep {sweep.name}, {len(sweep.flights)} flights)")
                 continue
             scenario = load_scenario(path)
@@ -149,6 +152,16 @@ def _cmd_validate(args: argparse.Namespace) -> int:
             print(f"warning: {path}: {warning}", file=sys.stderr)
         print(f"ok: {path} ({scenario.name})")
     return worst
+
+
+def _cmd_schema(args: argparse.Namespace) -> int:
+    import json
+
+    from .config import scenario_json_schema
+    from .config.sweepfile import sweep_json_schema
+
+    print(json.dumps(sweep_json_schema() if args.sweep else scenario_json_schema(), indent=2))
+    return EXIT_OK
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -187,6 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
     validate = sub.add_parser("validate", help="check scenario files without flying them")
     validate.add_argument("scenarios", nargs="+")
     validate.set_defaults(func=_cmd_validate)
+    schema = sub.add_parser("schema", help="print the JSON Schema of scenario files (or of sweep files with --sweep)")
+    schema.add_argument("--sweep", action="store_true", help="the schema of sweep files instead")
+    schema.set_defaults(func=_cmd_schema)
     return parser
 
 

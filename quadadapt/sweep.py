@@ -16,10 +16,7 @@ log comes from flying its ``scenario.yaml`` alone (``--full-logs``), which gives
 
 from __future__ import annotations
 
-import copy
 import csv
-import difflib
-import itertools
 import json
 import sys
 import time
@@ -28,161 +25,46 @@ from typing import Any, Callable
 
 import mujoco
 import mujoco.batch
-import numpy as np
-import yaml
 
+from .config.sweepfile import DISTRIBUTIONS, RANDOM_KEYS, SWEEP_KEYS, is_sweep_file, load_sweep  # noqa: F401
 from .errors import ScenarioError
 from .scenario import Scenario, dump_scenario, parse_scenario
-
-SWEEP_KEYS = ("name", "description", "base", "overrides", "grid", "random", "chunk_size", "threads")
-RANDOM_KEYS = ("count", "seed", "vary")
-DISTRIBUTIONS = ("uniform", "integers", "choice")
-
-
-def _fail(path: str, message: str) -> ScenarioError:
-    return ScenarioError(f"{path}: {message}")
-
-
-def _check_keys(raw: dict, known: tuple[str, ...], where: str) -> None:
-    for key in raw:
-        if key not in known:
-            hint = difflib.get_close_matches(str(key), known, n=1)
-            extra = f"; did you mean {hint[0]!r}?" if hint else f"; known keys: {', '.join(known)}"
-            raise _fail(f"{where}{key}", f"unknown key{extra}")
-
-
-def _set_path(raw: dict, dotted: str, value: Any) -> None:
-    node = raw
-    parts = dotted.split(".")
-    for part in parts[:-1]:
-        node = node.setdefault(part, {})
-        if not isinstance(node, dict):
-            raise ScenarioError(f"sweep: {dotted}: {part} is not a section")
-    node[parts[-1]] = value
-
-
-def _merge(base: dict, extra: dict) -> dict:
-    out = copy.deepcopy(base)
-    for key, value in extra.items():
-        out[key] = _merge(out.get(key, {}), value) if isinstance(value, dict) and isinstance(out.get(key), dict) else copy.deepcopy(value)
-    return out
-
-
-def _draw(spec: Any, rng: np.random.Generator, where: str) -> Any:
-    if not isinstance(spec, dict) or len(spec) != 1:
-        raise _fail(where, f"expected one of {list(DISTRIBUTIONS)} with its parameters, got {spec!r}")
-    (kind, params), = spec.items()
-    if kind not in DISTRIBUTIONS:
-        hint = difflib.get_close_matches(str(kind), DISTRIBUTIONS, n=1)
-        raise _fail(where, f"unknown distribution {kind!r}" + (f"; did you mean {hint[0]!r}?" if hint else ""))
-    if kind == "choice":
-        if not isinstance(params, list) or not params:
-            raise _fail(f"{where}.choice", "expected a non-empty list")
-        return copy.deepcopy(params[int(rng.integers(len(params)))])
-    if not isinstance(params, dict) or set(params) != {"low", "high"}:
-        raise _fail(f"{where}.{kind}", "expected {low: ..., high: ...}")
-    low, high = np.asarray(params["low"], dtype=float), np.asarray(params["high"], dtype=float)
-    if low.shape != high.shape or np.any(high < low):
-        raise _fail(f"{where}.{kind}", f"need low <= high of the same shape, got {params['low']} and {params['high']}")
-    if kind == "integers":
-        value = np.asarray(rng.integers(low.astype(int), high.astype(int) + 1))
-        return value.tolist() if value.ndim else int(value)
-    value = np.asarray(rng.uniform(low, high))
-    return value.tolist() if value.ndim else float(value)
-
-
-def is_sweep_file(path: str | Path) -> bool:
-    """A YAML mapping with a ``base`` key is a sweep file (scenarios have no such key)."""
-    try:
-        raw = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError):
-        return False
-    return isinstance(raw, dict) and "base" in raw
 
 
 class Sweep:
     """A parsed sweep: the flights' raw scenarios (each already validated) and their varied
-    parameters."""
+    parameters. The file's parsing, bounds and expansion live in :mod:`quadadapt.config`."""
 
     def __init__(self, path: str | Path) -> None:
-        path = Path(path)
-        if not path.is_file():
-            raise ScenarioError(f"{path}: no such sweep file")
-        try:
-            raw = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ScenarioError(f"{path}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
-        try:
-            self._parse(raw, path)
-        except ScenarioError as exc:
-            raise ScenarioError(f"{path}: {exc}") from None
-
-    def _parse(self, raw: Any, path: Path) -> None:
-        if not isinstance(raw, dict):
-            raise ScenarioError("expected a mapping")
-        _check_keys(raw, SWEEP_KEYS, "")
-        if "base" not in raw:
-            raise _fail("base", "missing: the scenario file every flight starts from")
-        base_path = (path.parent / str(raw["base"])).resolve()
-        if not base_path.is_file():
-            raise _fail("base", f"no such scenario file {base_path}")
-        base = yaml.safe_load(base_path.read_text()) or {}
-        base.setdefault("name", base_path.stem)
-        overrides = raw.get("overrides") or {}
-        if not isinstance(overrides, dict):
-            raise _fail("overrides", "expected a mapping")
-        self.name = str(raw.get("name", path.stem))
-        self.chunk_size = raw.get("chunk_size", 250)
-        if not isinstance(self.chunk_size, int) or isinstance(self.chunk_size, bool) or self.chunk_size < 1:
-            raise _fail("chunk_size", f"expected a positive integer, got {self.chunk_size!r}")
-        self.threads = raw.get("threads", 1)
-        if not isinstance(self.threads, int) or isinstance(self.threads, bool) or self.threads < 1:
-            raise _fail("threads", f"expected a positive integer, got {self.threads!r}")
-        base = _merge(base, overrides)
-
-        grid = raw.get("grid") or {}
-        if not isinstance(grid, dict) or not all(isinstance(v, list) and v for v in grid.values()):
-            raise _fail("grid", "expected a mapping of dotted scenario keys to non-empty lists of values")
-        combos = [dict(zip(grid, values)) for values in itertools.product(*grid.values())] or [{}]
-
-        draws: list[dict] = [{}]
-        random_spec = raw.get("random")
-        if random_spec is not None:
-            if not isinstance(random_spec, dict):
-                raise _fail("random", "expected a mapping")
-            _check_keys(random_spec, RANDOM_KEYS, "random.")
-            count, seed = random_spec.get("count"), random_spec.get("seed", 0)
-            if not isinstance(count, int) or isinstance(count, bool) or count < 1:
-                raise _fail("random.count", f"expected a positive integer, got {count!r}")
-            if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
-                raise _fail("random.seed", f"expected a non-negative integer, got {seed!r}")
-            vary = random_spec.get("vary") or {}
-            if not isinstance(vary, dict) or not vary:
-                raise _fail("random.vary", "expected a mapping of dotted scenario keys to distributions")
-            rng = np.random.default_rng(seed)
-            draws = [{k: _draw(spec, rng, f"random.vary.{k}") for k, spec in vary.items()} for _ in range(count)]
-
-        self.flights: list[dict] = []  # raw, as sent to a chunk (plain data for Dask)
-        self.scenarios: list[Scenario] = []  # the same flights, parsed and validated
-        self.parameters: list[dict] = []
-        for combo in combos:
-            for draw in draws:
-                params = {**combo, **draw}
-                flight = copy.deepcopy(base)
-                for key, value in params.items():
-                    _set_path(flight, key, value)
-                index = len(self.flights)
-                flight["name"] = f"{base['name']}-{index:05d}"
-                try:
-                    self.scenarios.append(parse_scenario(flight, source=f"flight {index}"))
-                except ScenarioError as exc:
-                    raise ScenarioError(f"{exc} (parameters {params})") from None
-                self.flights.append(flight)
-                self.parameters.append(params)
+        expanded = load_sweep(path)
+        self.path = Path(path)
+        self.name = expanded.name
+        self.chunk_size = expanded.file.chunk_size
+        self.threads = expanded.file.threads
+        self.flights: list[dict] = expanded.flights  # raw, as sent to a chunk (plain data for Dask)
+        self.scenarios: list[Scenario] = expanded.scenarios  # the same flights, parsed and validated
+        self.parameters: list[dict] = expanded.parameters
 
     def chunks(self) -> list[list[int]]:
         ids = list(range(len(self.flights)))
         return [ids[i : i + self.chunk_size] for i in range(0, len(ids), self.chunk_size)]
+
+    def check_batchable(self) -> None:
+        """The rules a batch applies when it is built (one value per batch for the shared
+        settings; no products of inertia or CoM offsets), checked without flying, so that
+        ``validate`` accepts exactly the sweeps that ``sweep`` flies."""
+        from .batch import check_batchable
+
+        for ids in self.chunks():
+            scenarios = [self.scenarios[i] for i in ids]
+            try:
+                check_batchable(scenarios)
+            except ScenarioError as exc:
+                raise ScenarioError(f"{self.path}: {exc}") from None
+            for i, s in zip(ids, scenarios):
+                if any(s.vehicle.perturbation.products_kg_m2) or any(s.vehicle.perturbation.com_offset_m):
+                    raise ScenarioError(f"{self.path}: sweep: flight {i}: products of inertia and CoM offsets are not "
+                                        "batched; fly it alone")
 
 
 def run_chunk(flights: list[dict], threads: int = 1) -> dict[str, Any]:

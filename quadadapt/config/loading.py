@@ -1,0 +1,152 @@
+"""Reading a YAML input file in bounded time and memory, or refusing it with one line.
+
+Bounds: the file size (1 MiB), the nesting depth (32 levels) and the number of nodes after
+alias expansion (100,000): a 300-byte "billion laughs" file is refused before anything walks it.
+Duplicate keys are errors (YAML would let the second silently replace the first); tags beyond
+YAML's plain types are refused by the safe loader, as before.
+"""
+
+from __future__ import annotations
+
+import os
+import stat
+from pathlib import Path
+from typing import Any
+
+import yaml
+from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
+
+from ..errors import ScenarioError
+
+MAX_FILE_BYTES = 1 << 20
+MAX_DEPTH = 32
+MAX_NODES = 100_000
+
+
+class _Refused(yaml.YAMLError):
+    def __init__(self, problem: str, mark: Any = None) -> None:
+        super().__init__(problem)
+        self.problem, self.problem_mark = problem, mark
+
+
+class BoundedSafeLoader(yaml.SafeLoader):
+    """PyYAML's SafeLoader with a depth bound while composing (its composer recurses, so deep
+    nesting would otherwise end in RecursionError), a bound on the expanded node count checked
+    before construction, and duplicate keys refused."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: Node | None, index: Any) -> Node:
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise _Refused(f"nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_document(self, node: Node) -> Any:
+        _check_expanded_size(node)
+        return super().construct_document(node)
+
+    def construct_mapping(self, node: MappingNode, deep: bool = False) -> Any:
+        seen: set = set()
+        for key_node, _ in node.value:
+            if isinstance(key_node, ScalarNode):
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    duplicate = key in seen
+                    seen.add(key)
+                except TypeError:
+                    continue  # unhashable: the base class reports it
+                if duplicate and key != "<<":
+                    raise _Refused(f"duplicate key {str(key)[:40]!r}", key_node.start_mark)
+        return super().construct_mapping(node, deep=deep)
+
+
+def _check_expanded_size(root: Node) -> None:
+    """Nodes counted as if every alias were copied out (memoized per node, so linear in the
+    file), and self-referencing aliases refused."""
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+
+    def size(node: Node) -> int:
+        key = id(node)
+        if key in sizes:
+            return sizes[key]
+        if key in active:
+            raise _Refused("an alias refers to a node that contains it", node.start_mark)
+        active.add(key)
+        total = 1
+        if isinstance(node, SequenceNode):
+            total += sum(size(child) for child in node.value)
+        elif isinstance(node, MappingNode):
+            total += sum(size(k) + size(v) for k, v in node.value)
+        active.discard(key)
+        sizes[key] = total
+        if total > MAX_NODES:
+            raise _Refused(f"more than {MAX_NODES:,} values once aliases are expanded", node.start_mark)
+        return total
+
+    size(root)
+
+
+def read_text(path: Path, kind: str) -> str:
+    """The file's text, or one line saying why not (missing, not a regular file, too large,
+    not UTF-8 text)."""
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such {kind} file") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise ScenarioError(f"{path}: is a directory, not a {kind} file")
+    if not stat.S_ISREG(info.st_mode):  # a FIFO would block, a device would never end
+        raise ScenarioError(f"{path}: is not a regular file (a pipe or a device?), not a {kind} file")
+    if info.st_size > MAX_FILE_BYTES:
+        raise ScenarioError(f"{path}: is {info.st_size:,} bytes; {kind} files are limited to {MAX_FILE_BYTES:,} bytes")
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read(MAX_FILE_BYTES + 1)
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if len(data) > MAX_FILE_BYTES:  # it grew since stat
+        raise ScenarioError(f"{path}: {kind} files are limited to {MAX_FILE_BYTES:,} bytes")
+    return decode(data, f"{path}: ")
+
+
+def decode(data: bytes, prefix: str = "") -> str:
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")):
+        raise ScenarioError(f"{prefix}is UTF-16 text; save it as UTF-8")
+    if b"\x00" in data:
+        raise ScenarioError(f"{prefix}is a binary file (it contains NUL bytes), not YAML text")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{prefix}is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
+    return text[1:] if text.startswith("\ufeff") else text
+
+
+def parse_yaml(text: str, prefix: str = "") -> Any:
+    """One YAML document from ``text`` through :class:`BoundedSafeLoader`."""
+    loader = BoundedSafeLoader(text)
+    try:
+        return loader.get_single_data()
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or "invalid YAML"
+        raise ScenarioError(f"{prefix}not valid YAML{where}: {' '.join(str(problem).split())[:200]}") from None
+    except (ValueError, OverflowError, RecursionError) as exc:  # e.g. an integer of 10,000 digits
+        raise ScenarioError(f"{prefix}not valid YAML: {' '.join(str(exc).split())[:200]}") from None
+    finally:
+        loader.dispose()
+
+
+def read_yaml(path: str | Path, kind: str = "scenario") -> Any:
+    """Read, bound and parse one YAML file; every failure is one :class:`ScenarioError` line."""
+    path = Path(path)
+    return parse_yaml(read_text(path, kind), f"{path}: ")

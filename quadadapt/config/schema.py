@@ -1,0 +1,575 @@
+"""The scenario schema, declared once: frozen pydantic records, validated on construction
+whether they come from a YAML file or from Python.
+
+Every key is known (an unknown one is an error with a "did you mean" suggestion), every value is
+type- and range-checked, and every error is one line naming the field. Defaults are documented in
+the README's schema table and written out in full to each run folder (``scenario.yaml``).
+The bounds are physical sanity limits: they keep every later stage (filters, MuJoCo, the log)
+away from overflow, underflow and values MuJoCo would reject only at run time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Annotated, Any, ClassVar, Literal
+
+import numpy as np
+import yaml
+from pydantic import AfterValidator, BeforeValidator, TypeAdapter, ValidationError, model_validator
+
+from ..controller import LAWS, ControllerGains
+from ..errors import ParameterError, ScenarioError
+from ..trajectory import Trajectory, YawProfile
+from ..vehicle import INTEGRATORS, Perturbation, RotorParams, VehicleParams, check_inertia_tensor
+from .fields import (Bool, Choice, Int, Num, SafeName, Section, Str, TaggedUnion, Vec3, check_mapping_keys,
+                     check_used_by_values, fail, record, render, short)
+from .loading import read_yaml
+
+_TABLE1 = VehicleParams()
+# adaptive: Theorem 3.1. fixed-nominal: the same controller with the estimates frozen at their
+# initial values (the nominal, wrong inertia by default). fixed-true: frozen at the true values
+# read from the compiled model (the best this controller structure can do with known inertia).
+VARIANTS = ("adaptive", "fixed-nominal", "fixed-true")
+
+# ---------------------------------------------------------------------------- bounds (README table)
+MASS = dict(gt=0, le=1e3, at_least=(1e-3, "lighter vehicles are outside what the model and MuJoCo handle"))  # kg
+INERTIA = dict(gt=0, le=1e3, at_least=(1e-7, "smaller moments are outside what the model and MuJoCo handle"))  # kg·m²
+MIN_MASS_KG, MIN_INERTIA_KG_M2 = 1e-3, 1e-7
+SCALE = dict(ge=1e-3, le=1e3)  # factors on nominal values
+LENGTH = dict(ge=-1e4, le=1e4)  # m, positions and amplitudes
+ANGLE = dict(ge=-1e3, le=1e3)  # rad
+RATE = dict(ge=-1e3, le=1e3)  # rad/s or m/s
+PERIOD = dict(ge=1e-3, le=1e6)  # s
+GAIN = dict(gt=0, le=1e6)
+FREQ = dict(ge=1e-3, le=1e5)  # rad/s, command filters
+
+
+class _Record:
+    """What every record shares: unknown keys and the USED_BY rule first (so that a misspelt key
+    is reported before its section's other problems), the rule on values after."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _keys(cls, data: Any) -> Any:
+        return check_mapping_keys(cls, data)
+
+    @model_validator(mode="after")
+    def _used_by(self) -> Any:
+        return check_used_by_values(self)
+
+
+def _ok_inertia(tensor: np.ndarray, key: str) -> None:
+    try:
+        check_inertia_tensor(tensor, key)
+    except ParameterError as exc:
+        path, _, message = str(exc).partition(": ")
+        raise fail(message, path) from None
+
+
+@record
+class NominalSection(_Record):
+    """The vehicle the controller believes in (default: paper Table 1)."""
+
+    mass_kg: Num(**MASS) = _TABLE1.mass_kg
+    gravity_m_s2: Num(gt=0, le=100) = _TABLE1.gravity_m_s2
+    drag_kt_n_s_m: Num(ge=0, le=1e3) = _TABLE1.drag_kt_n_s_m
+    arm_length_m: Num(ge=1e-3, le=10) = _TABLE1.arm_length_m
+    rotor_drag_factor_d: Num(ge=1e-12, le=1) = _TABLE1.rotor_drag_factor_d
+    thrust_factor_b: Num(ge=1e-12, le=1) = _TABLE1.thrust_factor_b
+    inertia_kg_m2: Vec3(**INERTIA) = _TABLE1.inertia_kg_m2
+
+    @model_validator(mode="after")
+    def _physical(self) -> NominalSection:
+        _ok_inertia(np.diag(self.inertia_kg_m2), "inertia_kg_m2")
+        return self
+
+
+@record
+class PerturbationSection(_Record):
+    """How the simulated vehicle differs from the nominal one."""
+
+    inertia_scale: Vec3(**SCALE) = (1.0, 1.0, 1.0)
+    inertia_kg_m2: Vec3(**INERTIA) | None = None
+    products_kg_m2: Vec3(ge=-1e3, le=1e3) = (0.0, 0.0, 0.0)
+    com_offset_m: Vec3(ge=-10, le=10) = (0.0, 0.0, 0.0)
+    mass_scale: Num(**SCALE) = 1.0
+    mass_kg: Num(**MASS) | None = None
+
+    @model_validator(mode="after")
+    def _one_of_each(self) -> PerturbationSection:
+        # A scale beside the absolute value would be ignored: say so instead (its default is fine,
+        # so that a run folder's scenario.yaml, which writes every key, still loads).
+        if self.inertia_kg_m2 is not None and self.inertia_scale != (1.0, 1.0, 1.0):
+            raise fail("not used when inertia_kg_m2 is given; give one of them", "inertia_scale")
+        if self.mass_kg is not None and self.mass_scale != 1.0:
+            raise fail("not used when mass_kg is given; give one of them", "mass_scale")
+        return self
+
+
+@record
+class VehicleSection(_Record):
+    nominal: Section(NominalSection) = dataclasses.field(default_factory=NominalSection)
+    perturbation: Section(PerturbationSection) = dataclasses.field(default_factory=PerturbationSection)
+
+
+@record
+class RotorsSection(_Record):
+    USED_BY: ClassVar[tuple] = ("mode", {"ideal": (), "limited": ("thrust_to_weight", "f_max_n", "tau_m_s")})
+
+    mode: Choice("ideal", "limited") = "limited"
+    thrust_to_weight: Num(gt=1, le=1e3) = 2.5
+    f_max_n: Num(gt=0, le=1e6) | None = None
+    tau_m_s: Num(ge=0, le=10) = 0.02
+
+    @model_validator(mode="after")
+    def _lag(self) -> RotorsSection:
+        if 0 < self.tau_m_s < 1e-6:  # below any physics step: a stiff filter, not a motor
+            raise fail(f"must be 0 (no lag) or at least 1e-06 s, got {self.tau_m_s!r}", "tau_m_s")
+        return self
+
+
+@record
+class FilterSection(_Record):
+    wn_rad_s: Num(**FREQ) = 40.0
+    zeta: Num(ge=1e-3, le=100) = 1.0
+
+
+@record
+class EstimateSection(_Record):
+    """Initial estimates; empty = the nominal vehicle's inertia and W1."""
+
+    inertia_kg_m2: Vec3(**INERTIA) | None = None
+    w1: Vec3(ge=-1e3, le=1e3) | None = None
+
+
+@record
+class ProjectionSection(_Record):
+    enabled: Bool = True
+    inertia_min_scale: Num(gt=0, le=1e3) = 0.25
+    inertia_max_scale: Num(gt=0, le=1e3) = 4.0
+    w1_bound: Num(gt=0, le=1e3) = 1.0
+
+    @model_validator(mode="after")
+    def _order(self) -> ProjectionSection:
+        if not self.inertia_max_scale > self.inertia_min_scale:
+            raise fail(f"must exceed inertia_min_scale ({self.inertia_min_scale})", "inertia_max_scale")
+        return self
+
+    def check(self, path: str = "") -> None:
+        """Kept for callers of the old API: construction has already checked it."""
+
+
+@record
+class ControllerSection(_Record):
+    kp: Vec3(**GAIN) = (4.0, 4.0, 6.0)
+    kd: Vec3(**GAIN) = (3.0, 3.0, 4.0)
+    k_eta: Vec3(**GAIN) = (8.0, 8.0, 6.0)
+    angle_filter: Section(FilterSection) = dataclasses.field(default_factory=FilterSection)
+    rate_filter: Section(FilterSection) = dataclasses.field(default_factory=FilterSection)
+    alpha: Num(gt=0, le=1e7) = 30.0
+    gamma1: Num(**GAIN) = 0.1
+    gamma2: Num(**GAIN) = 0.01
+    law: Choice(*LAWS) = "corrected"
+    variant: Choice(*VARIANTS) = "adaptive"
+    pause_on_saturation: Bool = True
+    tilt_limit_deg: Num(gt=0, lt=90) | None = None
+    initial_estimate: Section(EstimateSection) = dataclasses.field(default_factory=EstimateSection)
+    projection: Section(ProjectionSection) = dataclasses.field(default_factory=ProjectionSection)
+
+
+@record
+class YawSection(_Record):
+    USED_BY: ClassVar[tuple] = ("type", {"constant": ("value_rad",), "sine": ("value_rad", "amplitude_rad", "period_s"),
+                                         "rate": ("value_rad", "rate_rad_s")})
+
+    type: Choice("constant", "sine", "rate") = "constant"
+    value_rad: Num(**ANGLE) = 0.0
+    amplitude_rad: Num(**ANGLE) = 0.0
+    period_s: Num(**PERIOD) = 5.0
+    rate_rad_s: Num(**RATE) = 0.0
+
+
+_TRAJECTORY_KEYS = {
+    "hover": ("center_m",),
+    "step": ("center_m", "step_m", "step_time_s"),
+    "circle": ("center_m", "radius_m", "period_s"),
+    "helix": ("center_m", "radius_m", "period_s", "climb_rate_m_s"),
+    "lissajous": ("center_m", "amplitude_m", "frequency_hz", "phase_rad"),
+    "figure8": ("center_m", "amplitude_m", "period_s"),
+}
+
+
+@record
+class TrajectorySection(_Record):
+    USED_BY: ClassVar[tuple] = ("type", {k: (*v, "yaw") for k, v in _TRAJECTORY_KEYS.items()})
+
+    type: Choice(*_TRAJECTORY_KEYS) = "hover"
+    center_m: Vec3(**LENGTH) = (0.0, 0.0, 1.0)
+    step_m: Vec3(**LENGTH) = (0.0, 0.0, 0.0)
+    step_time_s: Num(ge=0, le=1e5) = 1.0
+    radius_m: Num(gt=0, le=1e4) = 1.0
+    period_s: Num(**PERIOD) = 5.0
+    climb_rate_m_s: Num(**RATE) = 0.0
+    amplitude_m: Vec3(**LENGTH) = (0.0, 0.0, 0.0)
+    frequency_hz: Vec3(ge=0, le=1e3) = (0.0, 0.0, 0.0)
+    phase_rad: Vec3(**ANGLE) = (0.0, 0.0, 0.0)
+    yaw: Section(YawSection) = dataclasses.field(default_factory=YawSection)
+
+
+@record
+class InitialStateSection(_Record):
+    """Empty position/velocity = the trajectory's at t = 0; attitude ``trajectory`` = the
+    attitude the outer loop asks for at t = 0 (a start consistent with the reference)."""
+
+    position_m: Vec3(**LENGTH) | None = None
+    velocity_m_s: Vec3(**RATE) | None = None
+    attitude: Choice("trajectory", "level", "euler") = "trajectory"
+    euler_rad: Vec3(**ANGLE) = (0.0, 0.0, 0.0)
+    body_rates_rad_s: Vec3(**RATE) = (0.0, 0.0, 0.0)
+    random_body_rates_rad_s: Num(ge=0, le=1e3) = 0.0
+
+    @model_validator(mode="after")
+    def _euler_used(self) -> InitialStateSection:
+        if self.attitude != "euler" and self.euler_rad != (0.0, 0.0, 0.0):
+            raise fail(f"not used by attitude {self.attitude!r} (only attitude: euler reads it)", "euler_rad")
+        return self
+
+
+@record
+class SimulationSection(_Record):
+    integrator: Choice(*INTEGRATORS) = "rk4"
+    timestep_s: Num(ge=1e-6, le=0.01) = 2e-4
+    control_rate_hz: Num(ge=1, le=1e6) = 1000.0
+    duration_s: Num(gt=0, le=1e5) = 10.0
+    max_position_error_m: Num(gt=0, le=1e6) = 5.0
+    max_body_rate_rad_s: Num(gt=0, le=1e6) = 60.0
+    max_tilt_deg: Num(gt=0, le=180) = 85.0
+
+
+@record
+class LoggingSection(_Record):
+    rate_hz: Num(ge=1e-3, le=1e6) = 100.0
+    rerun: Bool = True
+
+
+@record
+class Bound(_Record):
+    """Limits on a summary metric; per-axis metrics take one number or three."""
+
+    max: Vec3() | None = None
+    min: Vec3() | None = None
+
+    @model_validator(mode="after")
+    def _given(self) -> Bound:
+        if self.max is None and self.min is None:
+            raise fail("give max, min, or both")
+        if self.max is not None and self.min is not None:
+            for axis, (lo, hi) in enumerate(zip(self.min, self.max)):
+                if lo > hi:
+                    raise fail(f"min {lo:g} exceeds max {hi:g}: no value can pass", f"min[{axis}]" if len(set(self.min)) > 1 else "min")
+        return self
+
+    def check(self, path: str = "") -> None:
+        """Kept for callers of the old API: construction has already checked it."""
+
+
+@record
+class ExpectSection(_Record):
+    """What must hold. Each given bound becomes one named expectation in the summary."""
+
+    diverged: Bool = False  # expected divergence status (default: it must not diverge)
+    inertia_error_pct: Section(Bound, optional=True) | None = None
+    position_rmse_m: Section(Bound, optional=True) | None = None
+    position_error_final_m: Section(Bound, optional=True) | None = None
+    rate_error_rms_rad_s: Section(Bound, optional=True) | None = None
+    saturated_fraction: Section(Bound, optional=True) | None = None
+    w1_error: Section(Bound, optional=True) | None = None
+
+
+# ---------------------------------------------------------------------------- tagged unions
+@record
+class PaperEstimatorSection(_Record):
+    """A shadow copy of the paper's adaptation law (26): it sees the same signals as the
+    controller's estimator and is logged beside it, without feeding the control law. The fields
+    mean what the controller's fields of the same name mean."""
+
+    type: Literal["paper"] = "paper"
+    name: SafeName = "paper"
+    gamma1: Num(**GAIN) = 0.1
+    gamma2: Num(**GAIN) = 0.01
+    law: Choice(*LAWS) = "corrected"
+    pause_on_saturation: Bool = True
+    projection: Section(ProjectionSection) = dataclasses.field(default_factory=ProjectionSection)
+
+
+@record
+class IdentitySensorSection(_Record):
+    """The controller and estimators read the plant's true state (today's behaviour)."""
+
+    type: Literal["identity"] = "identity"
+
+
+# A new member: one record class above with ``type: Literal["..."]``, and its name in one of these.
+ESTIMATOR_TYPES = (PaperEstimatorSection,)
+SENSOR_TYPES = (IdentitySensorSection,)
+EstimatorSection = TaggedUnion(ESTIMATOR_TYPES)
+SensorSection = TaggedUnion(SENSOR_TYPES, default="identity")
+MAX_ESTIMATORS = 32
+
+
+def _unique_names(estimators: tuple) -> tuple:
+    if len(estimators) > MAX_ESTIMATORS:
+        raise fail(f"at most {MAX_ESTIMATORS} shadow estimators, got {len(estimators)}")
+    seen: dict[str, int] = {}
+    for i, e in enumerate(estimators):
+        if e.name in seen:
+            raise fail(f"{e.name!r} is already the name of estimators[{seen[e.name]}]; give each a unique name", f"[{i}].name")
+        seen[e.name] = i
+    return estimators
+
+
+def _estimator_list(value: Any) -> Any:
+    if value is None:
+        return ()
+    if isinstance(value, (list, tuple)):
+        return tuple(value)
+    raise fail(f"expected a list of estimators (each a mapping with a type:), got {type(value).__name__} {short(value)}")
+
+
+EstimatorList = Annotated[tuple[EstimatorSection, ...], BeforeValidator(_estimator_list), AfterValidator(_unique_names)]
+
+
+# ---------------------------------------------------------------------------- the scenario
+@record
+class Scenario(_Record):
+    name: SafeName = "scenario"
+    description: Str(10_000) = ""
+    seed: Int(ge=0, le=2**63 - 1) = 0
+    vehicle: Section(VehicleSection) = dataclasses.field(default_factory=VehicleSection)
+    rotors: Section(RotorsSection) = dataclasses.field(default_factory=RotorsSection)
+    controller: Section(ControllerSection) = dataclasses.field(default_factory=ControllerSection)
+    trajectory: Section(TrajectorySection) = dataclasses.field(default_factory=TrajectorySection)
+    initial_state: Section(InitialStateSection) = dataclasses.field(default_factory=InitialStateSection)
+    simulation: Section(SimulationSection) = dataclasses.field(default_factory=SimulationSection)
+    logging: Section(LoggingSection) = dataclasses.field(default_factory=LoggingSection)
+    expect: Section(ExpectSection) = dataclasses.field(default_factory=ExpectSection)
+    sensors: SensorSection = dataclasses.field(default_factory=IdentitySensorSection)
+    estimators: EstimatorList = ()
+
+    @model_validator(mode="after")
+    def _cross_field(self) -> Scenario:
+        problem = self._problem()
+        if problem is not None:
+            raise fail(problem[1], problem[0])
+        return self
+
+    # ------------------------------------------------------------------ domain objects
+    def nominal(self) -> VehicleParams:
+        return VehicleParams(**to_plain(self.vehicle.nominal))
+
+    def perturbation(self) -> Perturbation:
+        return Perturbation(**to_plain(self.vehicle.perturbation))
+
+    def rotor_params(self) -> RotorParams:
+        return RotorParams(**to_plain(self.rotors))
+
+    def trajectory_fn(self) -> Trajectory:
+        t = self.trajectory
+        kwargs = {k: getattr(t, k) for k in _TRAJECTORY_KEYS[t.type]}
+        return Trajectory(type=t.type, yaw=YawProfile(**to_plain(t.yaw)), **kwargs)
+
+    @property
+    def control_dt_s(self) -> float:
+        return 1.0 / self.simulation.control_rate_hz
+
+    @property
+    def steps_per_control(self) -> int:
+        return int(round(self.control_dt_s / self.simulation.timestep_s))
+
+    @property
+    def controls_per_log(self) -> int:
+        return max(1, int(round(self.simulation.control_rate_hz / self.logging.rate_hz)))
+
+    def replace(self, changes: dict[str, Any]) -> Scenario:
+        """A validated copy with ``{"dotted.key": value}`` changed; errors name the full path.
+        (Through the plain form, so that every check runs as it would for a file.)"""
+        plain = to_plain(self)
+        for dotted, value in changes.items():
+            node = plain
+            *parents, last = dotted.split(".")
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[last] = value
+        return parse_scenario(plain, source=self.name)
+
+    def with_variant(self, variant: str) -> Scenario:
+        """The same scenario flown by another controller variant (for baselines)."""
+        return self.replace({"controller.variant": variant})
+
+    def initial_estimates(self) -> tuple[np.ndarray, np.ndarray]:
+        """(Ŵ1(0), Ŵ2(0)) with defaults from the nominal vehicle (``fixed-true`` replaces them
+        with the truth once the model is compiled)."""
+        nominal = np.array(self.vehicle.nominal.inertia_kg_m2)
+        est = self.controller.initial_estimate
+        w2 = np.array(est.inertia_kg_m2) if est.inertia_kg_m2 is not None else nominal
+        if est.w1 is not None:
+            w1 = np.array(est.w1)
+        else:
+            ix, iy, iz = nominal
+            w1 = np.array([(iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz])
+        return w1, w2
+
+    def gains(self) -> ControllerGains:
+        c = self.controller
+        nominal = np.array(self.vehicle.nominal.inertia_kg_m2)
+        return ControllerGains(
+            kp=np.array(c.kp),
+            kd=np.array(c.kd),
+            k_eta=np.array(c.k_eta),
+            angle_filter_wn_rad_s=c.angle_filter.wn_rad_s,
+            angle_filter_zeta=c.angle_filter.zeta,
+            rate_filter_wn_rad_s=c.rate_filter.wn_rad_s,
+            rate_filter_zeta=c.rate_filter.zeta,
+            alpha=c.alpha,
+            gamma1=c.gamma1,
+            gamma2=c.gamma2,
+            law=c.law,
+            adapt=c.variant == "adaptive",
+            projection=c.projection.enabled,
+            inertia_min_kg_m2=nominal * c.projection.inertia_min_scale,
+            inertia_max_kg_m2=nominal * c.projection.inertia_max_scale,
+            w1_bound=c.projection.w1_bound,
+            pause_on_saturation=c.pause_on_saturation,
+            tilt_limit_rad=None if c.tilt_limit_deg is None else math.radians(c.tilt_limit_deg),
+        )
+
+    # ------------------------------------------------------------------ cross-field checks
+    def _problem(self) -> tuple[str, str] | None:
+        """The first check that needs more than one field, as (dotted path, message)."""
+        sim = self.simulation
+        steps = sim.timestep_s * self.steps_per_control
+        if self.steps_per_control < 1 or abs(steps - self.control_dt_s) > 1e-9 * self.control_dt_s:
+            return ("simulation.control_rate_hz",
+                    f"the control period {self.control_dt_s:.6g} s must be a whole number of physics steps "
+                    f"of {sim.timestep_s:.6g} s")
+        log_ratio = sim.control_rate_hz / self.logging.rate_hz
+        if self.logging.rate_hz > sim.control_rate_hz or abs(log_ratio - round(log_ratio)) > 1e-9:
+            return ("logging.rate_hz", f"must divide the control rate {sim.control_rate_hz:g} Hz, got {self.logging.rate_hz:g}")
+        p = self.vehicle.perturbation
+        nominal = self.vehicle.nominal
+        mass = p.mass_kg if p.mass_kg is not None else nominal.mass_kg * p.mass_scale
+        if mass < MIN_MASS_KG:
+            return ("vehicle.perturbation.mass_scale", f"the true mass {mass:.3g} kg is below {MIN_MASS_KG:g} kg")
+        diag = np.array(p.inertia_kg_m2) if p.inertia_kg_m2 is not None else np.array(nominal.inertia_kg_m2) * np.array(p.inertia_scale)
+        key = "vehicle.perturbation." + ("inertia_kg_m2" if p.inertia_kg_m2 is not None else "inertia_scale")
+        if np.min(diag) < MIN_INERTIA_KG_M2:
+            return (key, f"the true inertia {np.round(diag, 10).tolist()} kg·m² has a moment below {MIN_INERTIA_KG_M2:g} kg·m²")
+        try:
+            check_inertia_tensor(np.diag(diag), key)
+            tensor = self.perturbation().inertia_tensor(self.nominal())
+            check_inertia_tensor(tensor, "vehicle.perturbation.products_kg_m2")
+            self.rotor_params()
+        except ParameterError as exc:
+            path, _, message = str(exc).partition(": ")
+            return (path, message)
+        # Forward-Euler stability of the discrete rate loop: e ← (1 − α·Δt·Î/I)·e (SPEC §4.4).
+        _, w2 = self.initial_estimates()
+        true_diag = np.diag(tensor)
+        loop_gain = float(np.max(self.controller.alpha * self.control_dt_s * w2 / true_diag))
+        if loop_gain >= 2.0:
+            need_hz = self.controller.alpha * float(np.max(w2 / true_diag)) / 2.0
+            return ("controller.alpha",
+                    f"α·Δt·Î/I = {loop_gain:.3g} >= 2: the discrete rate loop is unstable at "
+                    f"{sim.control_rate_hz:g} Hz; raise simulation.control_rate_hz above {need_hz:.0f} Hz or lower alpha")
+        return None
+
+    def check(self, path: str = "") -> None:
+        """Checks that need more than one field; construction runs them, so on a built Scenario
+        this never raises (kept for callers of the old API)."""
+        problem = self._problem()
+        if problem is not None:
+            raise ScenarioError(f"{problem[0]}: {problem[1]}")
+
+    def stability_warnings(self) -> list[str]:
+        """Conditions that are legal but likely to go wrong."""
+        warnings = []
+        if self.controller.projection.enabled:
+            nominal = self.nominal()
+            true_diag = np.diag(self.perturbation().inertia_tensor(nominal))
+            upper = np.array(nominal.inertia_kg_m2) * self.controller.projection.inertia_max_scale
+            gain = float(np.max(self.controller.alpha * self.control_dt_s * upper / true_diag))
+            if gain >= 2.0:
+                warnings.append(
+                    f"controller.projection.inertia_max_scale: an estimate at its upper bound gives α·Δt·Î/I = "
+                    f"{gain:.3g} >= 2 (unstable rate loop)"
+                )
+        return warnings
+
+
+# ---------------------------------------------------------------------------- plain form, I/O
+def to_plain(obj: Any) -> Any:
+    """A record tree as plain YAML/JSON-ready values (tuples become lists). A record with a
+    USED_BY rule gives only the keys its variant reads, so that the output loads back."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        names = list(type(obj).__pydantic_fields__) if hasattr(type(obj), "__pydantic_fields__") else [f.name for f in dataclasses.fields(obj)]
+        used_by = getattr(obj, "USED_BY", None)
+        if used_by is not None:
+            selector, table = used_by
+            keep = {selector, *table.get(getattr(obj, selector), names)}
+            names = [n for n in names if n in keep]
+        return {n: to_plain(getattr(obj, n)) for n in names}
+    if isinstance(obj, (tuple, list)):
+        return [to_plain(x) for x in obj]
+    return obj
+
+
+_SCENARIO = TypeAdapter(Scenario)
+
+
+def parse_scenario(raw: Any, source: str = "scenario") -> Scenario:
+    """Validate plain data (a YAML document's content) into a :class:`Scenario`; raise
+    :class:`ScenarioError` with one line ``<source>: <dotted.path>: <what was wrong>``."""
+    if isinstance(raw, Scenario):
+        return raw
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{source}: expected a mapping of keys to values, got {type(raw).__name__} {short(raw)}")
+    try:
+        return _SCENARIO.validate_python(raw)
+    except ValidationError as exc:
+        raise ScenarioError(f"{source}: {render(exc, Scenario)}") from None
+    except RecursionError:  # a nesting the loader's depth bound did not see (data built in Python)
+        raise ScenarioError(f"{source}: nested too deeply") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario file; raise :class:`ScenarioError` with a one-line message."""
+    path = Path(path)
+    raw = read_yaml(path, "scenario")
+    if raw is None:
+        raw = {}
+    if isinstance(raw, dict) and "name" not in raw:
+        raw = {"name": path.stem, **raw}
+    return parse_scenario(raw, source=str(path))
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    """The fully resolved scenario (every default written out) as YAML."""
+    return yaml.safe_dump(to_plain(scenario), sort_keys=False)
+
+
+def scenario_json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of a scenario file, for editors and other tools."""
+    schema = _SCENARIO.json_schema(mode="validation")
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": "https://quadadapt/scenario.schema.json",
+            "title": "quadadapt scenario", **{k: v for k, v in schema.items() if k != "title"}}
+
+
+def replace(obj: Any, **changes: Any) -> Any:
+    """``dataclasses.replace`` for records: the copy is validated (a :class:`ScenarioError`
+    otherwise). pydantic's unvalidated copy (``model_copy``) does not exist on these records."""
+    return dataclasses.replace(obj, **changes)
+
