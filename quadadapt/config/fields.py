@@ -69,7 +69,7 @@ def _number(value: Any) -> float:
         if isinstance(value, str):
             try:
                 float(value)
-                hint = " (YAML reads a number like 1e-4 without a dot as text; write 1.0e-4)"
+                hint = " (YAML 1.1 reads 1e-4 or 1.0e5 as text; write 1.0e-4 or 1.0e+5)"
             except ValueError:
                 pass
         raise fail(f"expected a number, got {_typename(value)} {short(value)}{hint}")
@@ -294,8 +294,13 @@ def record(cls: type) -> type:
 
     @functools.wraps(init)
     def __init__(self, *args: Any, **kwargs: Any) -> None:
+        if args:  # positional arguments by field name, so that messages name the field
+            names = list(cls.__pydantic_fields__)
+            if len(args) > len(names):
+                raise ScenarioError(f"{cls.__name__}: takes at most {len(names)} positional arguments, got {len(args)}")
+            kwargs = {**dict(zip(names, args)), **kwargs}
         try:
-            init(self, *args, **kwargs)
+            init(self, **kwargs)
         except ValidationError as exc:
             raise ScenarioError(f"{cls.__name__}: {render(exc, cls)}") from None
 
@@ -347,8 +352,10 @@ def TaggedUnion(members: tuple[type, ...], *, default: str | None = None) -> Any
             return value
         raise fail(f"expected a mapping with a type: ({', '.join(tags)}), got {_typename(value)} {short(value)}")
 
-    union = Union[members] if len(members) > 1 else members[0]
-    return Annotated[union, Field(discriminator="type"), BeforeValidator(before, json_schema_input_type=Union[members] if len(members) > 1 else members[0])]
+    union = Annotated[Union[members] if len(members) > 1 else members[0], Field(discriminator="type")]
+    # The schema an editor sees: the discriminated union (and null where a default member exists).
+    shown = typing.Optional[union] if default is not None else union
+    return Annotated[union, BeforeValidator(before, json_schema_input_type=shown)]
 
 
 # ---------------------------------------------------------------------------- error translation
@@ -370,6 +377,8 @@ def _walk(root: Any, loc: tuple) -> tuple[list[str], Any]:
     tp: Any = root
     parent: Any = None
     for item in loc:
+        if item == "[key]":  # pydantic's marker for "the key itself was wrong"; the message says so
+            continue
         tp = _unwrap(tp)
         origin = typing.get_origin(tp)
         if origin is Union:  # a tagged union: pydantic puts the tag into the location
@@ -377,6 +386,9 @@ def _walk(root: Any, loc: tuple) -> tuple[list[str], Any]:
             if member is not None:
                 tp = member
                 continue
+        if (dataclasses.is_dataclass(tp) and isinstance(item, str) and item not in tp.__pydantic_fields__
+                and "type" in tp.__pydantic_fields__ and _tag_of(tp) == item):
+            continue  # a one-member tagged union: the same tag in the location
         parent = tp
         if isinstance(item, int):
             parts.append(f"[{item}]")

@@ -37,12 +37,16 @@ class BoundedSafeLoader(yaml.SafeLoader):
     def __init__(self, stream: str) -> None:
         super().__init__(stream)
         self._depth = 0
+        self._nodes = 0
 
     def compose_node(self, parent: Node | None, index: Any) -> Node:
         self._depth += 1
+        self._nodes += 1
         try:
             if self._depth > MAX_DEPTH:
                 raise _Refused(f"nested deeper than {MAX_DEPTH} levels", self.peek_event().start_mark)
+            if self._nodes > MAX_NODES:
+                raise _Refused(f"more than {MAX_NODES:,} values", self.peek_event().start_mark)
             return super().compose_node(parent, index)
         finally:
             self._depth -= 1
@@ -132,8 +136,9 @@ def decode(data: bytes, prefix: str = "") -> str:
 
 def parse_yaml(text: str, prefix: str = "") -> Any:
     """One YAML document from ``text`` through :class:`BoundedSafeLoader`."""
-    loader = BoundedSafeLoader(text)
+    loader = None
     try:
+        loader = BoundedSafeLoader(text)  # its reader already refuses control characters
         return loader.get_single_data()
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
@@ -141,9 +146,12 @@ def parse_yaml(text: str, prefix: str = "") -> Any:
         problem = getattr(exc, "problem", None) or "invalid YAML"
         raise ScenarioError(f"{prefix}not valid YAML{where}: {' '.join(str(problem).split())[:200]}") from None
     except (ValueError, OverflowError, RecursionError) as exc:  # e.g. an integer of 10,000 digits
+        if "digits" in str(exc):
+            raise ScenarioError(f"{prefix}not valid YAML: an integer with more than 4300 digits") from None
         raise ScenarioError(f"{prefix}not valid YAML: {' '.join(str(exc).split())[:200]}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def read_yaml(path: str | Path, kind: str = "scenario") -> Any:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
-from typing import Annotated, Any, ClassVar, Literal
+from typing import Annotated, Any, ClassVar, Literal, Optional
 
 import numpy as np
 import yaml
@@ -73,7 +73,7 @@ class NominalSection(_Record):
     """The vehicle the controller believes in (default: paper Table 1)."""
 
     mass_kg: Num(**MASS) = _TABLE1.mass_kg
-    gravity_m_s2: Num(gt=0, le=100) = _TABLE1.gravity_m_s2
+    gravity_m_s2: Num(gt=0, le=100, at_least=(1e-2, "the thrust limits are derived from the weight")) = _TABLE1.gravity_m_s2
     drag_kt_n_s_m: Num(ge=0, le=1e3) = _TABLE1.drag_kt_n_s_m
     arm_length_m: Num(ge=1e-3, le=10) = _TABLE1.arm_length_m
     rotor_drag_factor_d: Num(ge=1e-12, le=1) = _TABLE1.rotor_drag_factor_d
@@ -338,7 +338,9 @@ def _estimator_list(value: Any) -> Any:
     raise fail(f"expected a list of estimators (each a mapping with a type:), got {type(value).__name__} {short(value)}")
 
 
-EstimatorList = Annotated[tuple[EstimatorSection, ...], BeforeValidator(_estimator_list), AfterValidator(_unique_names)]
+EstimatorList = Annotated[tuple[EstimatorSection, ...],
+                          BeforeValidator(_estimator_list, json_schema_input_type=Optional[list[EstimatorSection]]),
+                          AfterValidator(_unique_names)]
 
 
 # ---------------------------------------------------------------------------- the scenario
@@ -402,7 +404,7 @@ class Scenario(_Record):
             for part in parents:
                 node = node.setdefault(part, {})
             node[last] = value
-        return parse_scenario(plain, source=self.name)
+        return parse_scenario(plain, source="Scenario")
 
     def with_variant(self, variant: str) -> Scenario:
         """The same scenario flown by another controller variant (for baselines)."""

@@ -272,7 +272,7 @@ def load_sweep(path: str | Path) -> ExpandedSweep:
 
 def expand(sweep: SweepFile, path: Path) -> ExpandedSweep:
     base_path = (path.parent / sweep.base).resolve()
-    if not base_path.is_file():
+    if not base_path.exists():
         raise ScenarioError(f"base: no such scenario file {base_path}")
     try:
         base = read_yaml(base_path, "scenario")
