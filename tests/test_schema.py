@@ -227,6 +227,15 @@ def test_bad_files_are_one_line_exit_2(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_name_from_an_unusable_file_name_says_so(tmp_path):
+    path = tmp_path / ".hidden.yaml"
+    path.write_text("seed: 1\n")
+    with pytest.raises(ScenarioError, match=r"the file name gives the scenario's name \(no name: key\), but it must be usable"):
+        load_scenario(path)
+    path.write_text("name: ok\n")
+    assert load_scenario(path).name == "ok"
+
+
 def test_utf8_with_bom_and_non_ascii_text_load(tmp_path):
     path = tmp_path / "bom.yaml"
     path.write_bytes("\ufeffdescription: Schwebeflug über dem Boden\n".encode("utf-8"))
@@ -556,13 +565,13 @@ def _outcome(test: str, build) -> Any:
     return result
 
 
-def _check_valid_scenario(s: Scenario) -> None:
+def _check_valid_scenario(s: Scenario, through_text: bool = True) -> None:
     """A valid scenario must also survive what a run does first: its domain objects, its
     resolved file loading back, and the JSON Schema accepting it."""
     s.nominal(), s.perturbation(), s.rotor_params(), s.gains(), s.stability_warnings()
     ref = s.trajectory_fn()
     ref(0.0), ref(s.simulation.duration_s)
-    assert parse_scenario(yaml.safe_load(dump_scenario(s))) == s
+    assert parse_scenario(yaml.safe_load(dump_scenario(s)) if through_text else to_plain(s)) == s
     schema = _SCHEMA()
     assert check_json_schema(to_plain(s), schema, schema) == []
 
@@ -609,6 +618,9 @@ def _fuzz_scenarios(data: st.DataObject, label: str) -> None:
     s = _outcome(label, build)
     if s is not None:
         _check_valid_scenario(s)
+        schema = _SCHEMA()
+        if doc is not None:  # (an empty document means every default; the schema describes a mapping)
+            assert check_json_schema(doc, schema, schema) == []  # the editor accepts what the parser accepts
 
 
 def _fuzz_bytes(data: st.DataObject, tmp: Path, label: str) -> None:
@@ -622,7 +634,7 @@ def _fuzz_bytes(data: st.DataObject, tmp: Path, label: str) -> None:
         _check_valid_scenario(s)
 
 
-def _fuzz_sweep(data: st.DataObject, tmp: Path, label: str, monkeypatch_limit) -> None:
+def _fuzz_sweep(data: st.DataObject, tmp: Path, label: str) -> None:
     import copy
 
     doc = _mutate(copy.deepcopy(data.draw(st.sampled_from(SWEEP_RAW))), data, data.draw(st.integers(1, 4)))
@@ -634,7 +646,11 @@ def _fuzz_sweep(data: st.DataObject, tmp: Path, label: str, monkeypatch_limit) -
         except yaml.YAMLError:
             raise ScenarioError("fuzz: not representable")
         path.write_text(text)
-        return sweepfile.load_sweep(path)
+        expanded = sweepfile.load_sweep(path)
+        from quadadapt.batch import check_batchable
+
+        check_batchable(expanded.scenarios)  # what `sweep` checks next, as `validate` does
+        return expanded
 
     _outcome(label, build)
 
@@ -651,7 +667,7 @@ def _run_fuzz(kind: str, examples: int, tmp_path_factory, monkeypatch) -> None:
         elif kind == "bytes":
             _fuzz_bytes(data, tmp, kind)
         else:
-            _fuzz_sweep(data, tmp, kind, None)
+            _fuzz_sweep(data, tmp, kind)
 
     run()
 
@@ -687,8 +703,8 @@ def test_every_numeric_field_at_extreme_values_is_valid_or_one_line():
     from quadadapt.sim import build_vehicle
 
     tried = valid = 0
-    for full in FULL_RAW:
-        for path in _numeric_leaves(full):
+    for full in (FULL_RAW[[p.stem for p in SCENARIOS].index("identify")], FULL_RAW[[p.stem for p in SCENARIOS].index("paper")]):
+        for path in _numeric_leaves(full):  # limited and ideal rotors; lissajous, helix, sine yaw
             for value in EXTREMES:
                 doc = copy.deepcopy(full)
                 node = doc
@@ -699,6 +715,7 @@ def test_every_numeric_field_at_extreme_values_is_valid_or_one_line():
                 s = _outcome("extremes", lambda: parse_scenario(doc, source="extremes"))
                 if s is not None:
                     valid += 1
-                    _check_valid_scenario(s)
-                    build_vehicle(s)
+                    _check_valid_scenario(s, through_text=False)  # the fuzz tests the text
+                    if path[0] in ("vehicle", "rotors", "simulation"):  # what MuJoCo compiles
+                        build_vehicle(s)
     assert tried > 1000 and valid > 100

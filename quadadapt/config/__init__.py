@@ -9,6 +9,7 @@ from .schema import (ESTIMATOR_TYPES, SENSOR_TYPES, VARIANTS, Bound, ControllerS
                      NominalSection, PaperEstimatorSection, PerturbationSection, ProjectionSection, RotorsSection,
                      Scenario, SimulationSection, TrajectorySection, VehicleSection, YawSection, dump_scenario,
                      load_scenario, parse_scenario, replace, scenario_json_schema, to_plain)
+from .sweepfile import ExpandedSweep, SweepFile, is_sweep_file, load_sweep, parse_sweep_file, sweep_json_schema
 
 __all__ = [
     "ESTIMATOR_TYPES", "SENSOR_TYPES", "VARIANTS", "Bound", "ControllerSection", "EstimateSection", "ExpectSection",
@@ -16,4 +17,5 @@ __all__ = [
     "MAX_NODES", "NominalSection", "PaperEstimatorSection", "PerturbationSection", "ProjectionSection", "RotorsSection",
     "Scenario", "SimulationSection", "TrajectorySection", "VehicleSection", "YawSection", "dump_scenario",
     "load_scenario", "parse_scenario", "read_yaml", "replace", "scenario_json_schema", "to_plain",
+    "ExpandedSweep", "SweepFile", "is_sweep_file", "load_sweep", "parse_sweep_file", "sweep_json_schema",
 ]

@@ -222,10 +222,9 @@ def _field_names(cls: type) -> list[str]:
 
 def _key_text(key: Any) -> str:
     """A key as it may appear in a path: plain if it is a plain word, else a bounded repr."""
-    text = key if isinstance(key, str) else short(key)
-    if isinstance(key, str) and (not key.isprintable() or " " in key or len(key) > MAX_KEY):
-        text = short(key)
-    return text
+    if isinstance(key, str) and key and key.isprintable() and " " not in key and len(key) <= MAX_KEY:
+        return key
+    return short(key)
 
 
 def unknown_key_message(key: Any, known: list[str]) -> str:
@@ -282,7 +281,6 @@ def check_used_by_values(obj: Any) -> Any:
     return obj
 
 
-_RECORDS: list[type] = []
 
 
 def record(cls: type) -> type:
@@ -305,7 +303,6 @@ def record(cls: type) -> type:
             raise ScenarioError(f"{cls.__name__}: {render(exc, cls)}") from None
 
     cls.__init__ = __init__
-    _RECORDS.append(cls)
     return cls
 
 

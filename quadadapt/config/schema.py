@@ -553,9 +553,17 @@ def load_scenario(path: str | Path) -> Scenario:
     raw = read_yaml(path, "scenario")
     if raw is None:
         raw = {}
-    if isinstance(raw, dict) and "name" not in raw:
+    named_by_file = isinstance(raw, dict) and "name" not in raw
+    if named_by_file:
         raw = {"name": path.stem, **raw}
-    return parse_scenario(raw, source=str(path))
+    try:
+        return parse_scenario(raw, source=str(path))
+    except ScenarioError as exc:
+        prefix = f"{path}: name: "
+        if named_by_file and str(exc).startswith(prefix):  # the file has no name key: say where it came from
+            raise ScenarioError(f"{path}: the file name gives the scenario's name (no name: key), but it "
+                                f"{str(exc)[len(prefix):]}; add a name: key") from None
+        raise
 
 
 def dump_scenario(scenario: Scenario) -> str:

@@ -21,7 +21,7 @@ import numpy as np
 from pydantic import BeforeValidator, TypeAdapter, ValidationError, WithJsonSchema
 
 from ..errors import ScenarioError
-from .fields import MAX_KEY, SafeName, Str, fail, record, render, short
+from .fields import MAX_KEY, SafeName, _key_text, Str, fail, record, render, short
 from .loading import read_yaml
 from .schema import Scenario, _Record, parse_scenario
 
@@ -242,7 +242,7 @@ def parse_sweep_file(raw: Any, source: str = "sweep") -> SweepFile:
             if key not in SWEEP_KEYS:
                 hint = difflib.get_close_matches(str(key)[:MAX_KEY], SWEEP_KEYS, n=1)
                 extra = f"; did you mean {hint[0]!r}?" if hint else f"; known keys: {', '.join(SWEEP_KEYS)}"
-                raise ScenarioError(f"{short(key) if not isinstance(key, str) else key[:MAX_KEY]}: unknown key{extra}")
+                raise ScenarioError(f"{_key_text(key)}: unknown key{extra}")
         if "base" not in raw:
             raise ScenarioError("base: missing: the scenario file every flight starts from")
         parsed = _SWEEP.validate_python(raw)
