@@ -1,0 +1,84 @@
+"""Recursive instrumental variables: an estimator that stays unbiased when the rates are noisy.
+
+Why plain LS is biased: gyro noise n enters the *regressor* (errors in variables). In the window
+form the rate-increment column of window w is (ν(t_w+1) + n_w+1 − ν(t_w) − n_w)/T_w; the regression
+residual is −θ·(noise part of φ), correlated with φ itself, so the LS normal equations
+E[φ(y − φᵀθ)] = 0 are solved by a θ shrunk toward zero, however long one flies
+(Söderström & Stoica 1989, §7.3 and ch. 8).
+
+Instruments: the regressor rows of the window ``instrument_delay_windows`` windows earlier
+(default 2). With disjoint windows, window w and window w−2 share no rate sample (w−1 shares one
+end sample with w), so the instrument's noise is independent of the current residual, while the
+true regressor, a slowly varying function of the flight, stays strongly correlated with it. The
+instrument is causal: in closed loop the past state does not depend on future gyro noise, so it
+remains valid when the torque is computed from noisy rates. The estimate solves
+Σ z·(y − φᵀθ) = 0 recursively (Söderström & Stoica 1989, §8.2; Ljung 1999, §7.6):
+
+    K = P·z / (1 + φᵀP·z),   θ̃ ← θ̃ + K·(y − φᵀθ̃),   P ← P − K·φᵀP      (P = (I + Σ z φᵀ)⁻¹)
+
+with the same forgetting/limiting options as RLS. Interval: the IV sandwich
+Cov = P·(w_prior·I + Σ_a s²_a Σ z_a z_aᵀ)·Pᵀ (Söderström & Stoica 1989, eq. 8.23) with s²_a the
+mean square residual per axis at the current estimate. Caveat: consecutive windows share an end sample, so
+the residuals are MA(1)-correlated under gyro noise and the interval is approximate there.
+
+Limits: squared-rate columns (p², q², r², only with products) have noise mean σ², a small
+remaining bias ∝ σ²/ν²; the instrument needs the flight's regressor to change slowly compared
+with the delay (instrument_delay_windows · window_s).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from .rls import RLSEstimator
+
+
+class IVEstimator(RLSEstimator):
+    """Recursive instrumental-variable estimator on the window-form torque regression.
+
+    Parameters: as :class:`.RLSEstimator` (``form`` must be ``"window"``), plus
+    instrument_delay_windows: how many windows back the instrument rows come from (≥ 2 so that
+        no rate sample is shared with the current window).
+    """
+
+    name = "iv"
+
+    def __init__(self, instrument_delay_windows: int = 2, form: str = "window", **kwargs: Any) -> None:
+        if form != "window":
+            raise ValueError("the IV estimator needs the window form (disjoint windows make the instrument independent)")
+        if int(instrument_delay_windows) < 2:
+            raise ValueError("instrument_delay_windows must be ≥ 2 (window w−1 shares a rate sample with w)")
+        super().__init__(form="window", **kwargs)
+        self.instrument_delay_windows = int(instrument_delay_windows)
+
+    def _instrument(self, phi_s: np.ndarray) -> Any:
+        self._past.append(phi_s)
+        if len(self._past) <= self.instrument_delay_windows:
+            return False
+        return self._past[0]
+
+    def _reset_state(self, n: int) -> None:
+        super()._reset_state(n)
+        self._past: deque[np.ndarray] = deque(maxlen=self.instrument_delay_windows + 1)
+        p = self.layout.n
+        # Sufficient statistics of the squared residual per axis at the *current* estimate
+        # (a running mean of residuals would keep the large early ones and inflate the interval).
+        self._syy = np.zeros((n, 3))
+        self._sfy = np.zeros((n, 3, p))
+        self._sff = np.zeros((n, 3, p, p))
+
+    def _account(self, theta_s, phi_s, y, eps, den) -> None:
+        lam = self._last_lambda
+        self._syy = lam * self._syy + y * y
+        self._sfy = lam * self._sfy + phi_s * y[:, :, None]
+        self._sff = lam * self._sff + phi_s[:, :, :, None] * phi_s[:, :, None, :]
+        # Σ(y − φᵀθ)² = Σy² − 2θᵀΣφy + θᵀΣφφᵀθ, clipped at 0 against cancellation.
+        cost = (
+            self._syy
+            - 2.0 * np.einsum("naj,nj->na", self._sfy, theta_s)
+            + np.einsum("nj,najk,nk->na", theta_s, self._sff, theta_s)
+        )
+        self._cost = np.maximum(cost, 0.0)

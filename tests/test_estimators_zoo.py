@@ -1,0 +1,354 @@
+"""Oracle tests of the estimator zoo (pure numpy): synthetic rigid-body flights with known inertia.
+
+Data: tests/estimator_oracles.py integrates Euler's equations with RK4 and hands the estimators
+RateSignals as the flight would (rates at the start of each period, torque held over it).
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from estimator_oracles import (
+    NOMINAL,
+    TRUE_DIAG,
+    fly_closed_loop,
+    reset_batch,
+    reset_single,
+    run_batch,
+    run_single,
+    simulate,
+    tensor,
+)
+from quadadapt.estimators.base import Estimator, w1_from_inertia
+from quadadapt.estimators.composite import CompositeEstimator
+from quadadapt.estimators.concurrent import ConcurrentLearningEstimator
+from quadadapt.estimators.drem import DREMEstimator
+from quadadapt.estimators.iv import IVEstimator
+from quadadapt.estimators.regression import TorqueRegression
+from quadadapt.estimators.rls import RLSEstimator
+from quadadapt.estimators.robust import (
+    dead_zone,
+    dead_zone_gate,
+    e_modification,
+    is_consistent_inertia,
+    project_inertia,
+    sigma_modification,
+)
+from quadadapt.estimators.zoo import ZOO, make_estimator
+
+PRODUCTS = (4e-4, -3e-4, 2e-4)  # ≈ 5 % of Ix, the issue's perturbation
+BIAS_NM = (0.004, -0.003, 0.002)
+
+
+def rel_err(est_diag, true=TRUE_DIAG) -> np.ndarray:
+    return np.abs(np.asarray(est_diag) / true - 1.0)
+
+
+@functools.lru_cache(maxsize=None)
+def clean_data():
+    """Two noise-free exciting flights, 20 s at 200 Hz."""
+    return simulate(tensor(), dt_s=0.005, duration_s=20.0, n_flights=2, seed=1)
+
+
+# ---------------------------------------------------------------------------------------------
+# RLS is batch least squares
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("form", ["window", "filter"])
+def test_rls_without_forgetting_equals_batch_least_squares(form):
+    data = simulate(tensor(products=PRODUCTS), dt_s=0.005, duration_s=6.0, seed=2, bias_nm=BIAS_NM,
+                    torque_report_noise_nm=1e-3)
+    est = RLSEstimator(form=form, products=True, bias=True)
+    final = run_batch(est, data)
+    # The same regression points, built independently of the estimator.
+    reg = TorqueRegression(form=form, products=True, bias=True)
+    reg.reset(1)
+    phis, ys = [], []
+    for k in range(data.n_periods):
+        sig = data.signals(k)
+        pt = reg.update(np.column_stack(sig.nu_rad_s), np.column_stack(sig.tau_cmd_nm), data.dt_s)
+        if pt is not None:
+            phis.append(pt.phi[0])
+            ys.append(pt.y[0])
+    phi = np.concatenate(phis)  # (rows, p)
+    y = np.concatenate(ys)
+    sigma = est._scale[0]
+    theta0 = est._theta0[0]
+    a = phi * sigma / est.row_std_nm
+    b = y / est.row_std_nm
+    # argmin |θ̃ − θ̃0|² + |b − a·θ̃|² (P0 = I prior), in closed form.
+    theta_s = np.linalg.solve(np.eye(a.shape[1]) + a.T @ a, theta0 / sigma + a.T @ b)
+    theta_batch = theta_s * sigma
+    assert np.max(np.abs(est.theta_rows[0] / theta_batch - 1.0)) < 1e-9
+    assert np.max(np.abs(final[0] / theta_batch[:3] - 1.0)) < 1e-9
+    # And with this much data the prior is negligible: plain LS agrees closely.
+    plain, *_ = np.linalg.lstsq(phi, y, rcond=None)
+    assert np.max(np.abs(theta_batch[:3] / plain[:3] - 1.0)) < 1e-4
+
+
+# ---------------------------------------------------------------------------------------------
+# Convergence on exciting noise-free data
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "make, tol",
+    [
+        (lambda: RLSEstimator(), 1e-4),
+        (lambda: RLSEstimator(form="filter"), 1e-4),
+        (lambda: IVEstimator(), 1e-4),
+        (lambda: ConcurrentLearningEstimator(), 1e-4),
+        (lambda: DREMEstimator(), 1e-4),
+    ],
+    ids=["rls", "rls-filter", "iv", "concurrent", "drem"],
+)
+def test_regression_estimators_converge_on_clean_data(make, tol):
+    final = run_batch(make(), clean_data())
+    assert np.all(rel_err(final) < tol), final / TRUE_DIAG - 1
+
+
+def test_composite_converges_in_closed_loop_and_beats_the_tracking_law_alone():
+    # The composite in the control role of an ideal rate loop (τ = −Ŵ2·s), 12 s at 250 Hz.
+    composite = fly_closed_loop(CompositeEstimator(gamma1=1.0, gamma2=1e-3), tensor(), dt_s=0.004, duration_s=12.0)
+    tracking = fly_closed_loop(
+        CompositeEstimator(gamma1=1.0, gamma2=1e-3, pe_rate_1_s=0.0, pe_rate_w1_1_s=0.0),
+        tensor(), dt_s=0.004, duration_s=12.0,
+    )
+    err_c, err_t = rel_err(composite[-1]), rel_err(tracking[-1])
+    # The tracking part carries an O(dt) discretisation bias (held torque, moving ν̇2d); the
+    # prediction-error term pulls the estimate to the truth against it.
+    assert np.all(err_c < 5e-3), err_c
+    assert np.max(err_c) < np.max(err_t)
+    pe_only = fly_closed_loop(CompositeEstimator(gamma1=0.0, gamma2=0.0), tensor(), dt_s=0.004, duration_s=12.0)
+    assert np.all(rel_err(pe_only[-1]) < 1e-4)
+
+
+# ---------------------------------------------------------------------------------------------
+# Options: torque bias, full tensor, rotor lag
+# ---------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=None)
+def bias_data():
+    return simulate(tensor(), dt_s=0.005, duration_s=20.0, seed=3, bias_nm=BIAS_NM)
+
+
+@pytest.mark.parametrize("cls", [RLSEstimator, ConcurrentLearningEstimator, DREMEstimator])
+def test_bias_term_recovers_a_constant_torque_bias(cls):
+    est = cls(bias=True)
+    final = run_batch(est, bias_data())
+    assert np.all(rel_err(final) < 1e-3), final / TRUE_DIAG - 1
+    assert np.max(np.abs(np.array(est.torque_bias_nm()).ravel() - BIAS_NM)) < 1e-5
+
+
+def test_without_the_bias_term_a_bias_corrupts_the_estimate():
+    final = run_batch(RLSEstimator(), bias_data())
+    assert np.max(rel_err(final)) > 0.01
+
+
+def test_full_tensor_recovers_the_products_of_inertia():
+    data = simulate(tensor(products=PRODUCTS), dt_s=0.005, duration_s=20.0, seed=4)
+    est = RLSEstimator(products=True)
+    final = run_batch(est, data)
+    assert np.all(rel_err(final) < 1e-4)
+    assert np.max(np.abs(np.array(est.products_kg_m2()).ravel() - PRODUCTS)) < 1e-6  # 1e-4 of Ix
+    drem = DREMEstimator(products=True)
+    run_batch(drem, data)
+    assert np.max(np.abs(np.array(drem.products_kg_m2()).ravel() - PRODUCTS)) < 1e-6
+    # The diagonal-only model is biased by the products it ignores.
+    assert np.max(rel_err(run_batch(RLSEstimator(), data))) > 1e-3
+
+
+def test_lag_model_removes_the_bias_of_lagged_rotors():
+    # Faster excitation (×3) so the lag matters; with slow open-loop torque the lag's error is
+    # nearly orthogonal to ν̇ (τ ≈ τ_cmd − T·τ̇_cmd) and biases little.
+    data = simulate(tensor(), dt_s=0.005, duration_s=20.0, seed=5, tau_motor_s=0.03, freq_scale=3.0)
+    biased = run_batch(RLSEstimator(), data)
+    modelled = run_batch(RLSEstimator(tau_motor_s=0.03), data)
+    print("\nlag 30 ms: error % without the lag model", np.round(100 * (biased / TRUE_DIAG - 1), 4),
+          "with it", np.round(100 * (modelled / TRUE_DIAG - 1), 5))
+    assert np.max(rel_err(biased)) > 2e-3
+    assert np.all(rel_err(modelled) < 1e-4), modelled / TRUE_DIAG - 1
+    assert np.all(rel_err(run_batch(DREMEstimator(tau_motor_s=0.03), data)) < 1e-4)
+
+
+# ---------------------------------------------------------------------------------------------
+# Gyro noise: plain LS stalls at a biased value, IV does not
+# ---------------------------------------------------------------------------------------------
+def test_instrumental_variables_stay_unbiased_under_gyro_noise():
+    data = simulate(tensor(), dt_s=0.01, duration_s=200.0, n_flights=4, seed=6, gyro_noise_rad_s=0.02, substeps=2)
+    every = 2500  # 25 s
+    _, hist_ls = run_batch(RLSEstimator(window_s=0.05), data, record_every=every)
+    _, hist_iv = run_batch(IVEstimator(window_s=0.05), data, record_every=every)
+    # Mean over flights and axes of |error| at 25, 50, 100, 200 s.
+    idx = [0, 1, 3, 7]
+    e_ls = np.abs(hist_ls[idx] / TRUE_DIAG - 1).mean(axis=(1, 2))
+    e_iv = np.abs(hist_iv[idx] / TRUE_DIAG - 1).mean(axis=(1, 2))
+    print("\nmean |error| at 25/50/100/200 s: LS", np.round(100 * e_ls, 3), "% IV", np.round(100 * e_iv, 3), "%")
+    # LS: a bias that does not shrink with data (stalls within ±20 % of its 25 s value).
+    assert e_ls[-1] > 0.02 and abs(e_ls[-1] / e_ls[0] - 1) < 0.2
+    # IV: falls with data length (variance-limited, about 1/√T: ×8 data → ≈ ÷2.8), ending far
+    # below the LS bias.
+    assert np.all(np.diff(e_iv) < 0) and e_iv[-1] < 0.5 * e_iv[0]
+    assert e_iv[-1] < 0.1 * e_ls[-1]
+
+
+# ---------------------------------------------------------------------------------------------
+# 95 % intervals cover the truth about 95 % of the time
+# ---------------------------------------------------------------------------------------------
+def test_rls_interval_covers_the_truth_95_percent_of_the_time():
+    # 200 seeded flights in one batch; the torque the estimator is told carries white noise
+    # (e.g. torque from measured rotor speeds), the plant gets the clean one.
+    n = 200
+    data = simulate(tensor(), dt_s=0.01, duration_s=10.0, n_flights=n, seed=7, torque_report_noise_nm=3e-3, substeps=2)
+    est = RLSEstimator(window_s=0.05)
+    final = run_batch(est, data)
+    half = np.column_stack(est.ci95_kg_m2())
+    inside = np.abs(final - TRUE_DIAG) <= half
+    per_axis = inside.mean(axis=0)
+    print("\nRLS 95 % interval coverage per axis:", per_axis, "pooled", inside.mean(),
+          "median half-width %", np.round(100 * np.median(half / TRUE_DIAG, axis=0), 3))
+    # Tolerance: per axis 0.89–0.99 (±2.8 binomial sd at n = 200), pooled 0.92–0.98.
+    assert np.all((per_axis >= 0.89) & (per_axis <= 0.99))
+    assert 0.92 <= inside.mean() <= 0.98
+
+
+def test_iv_interval_covers_the_truth_under_process_torque_noise():
+    # White torque disturbances act on the plant (unknown to the estimator): an errors-in-variables
+    # setting in which the IV's sandwich interval is the honest one.
+    n = 200
+    data = simulate(tensor(), dt_s=0.01, duration_s=10.0, n_flights=n, seed=8, process_noise_nm=3e-3, substeps=2)
+    est = IVEstimator(window_s=0.05)
+    final = run_batch(est, data)
+    half = np.column_stack(est.ci95_kg_m2())
+    inside = np.abs(final - TRUE_DIAG) <= half
+    per_axis = inside.mean(axis=0)
+    print("\nIV 95 % interval coverage per axis:", per_axis, "pooled", inside.mean())
+    assert np.all((per_axis >= 0.89) & (per_axis <= 0.99))
+    assert 0.92 <= inside.mean() <= 0.98
+
+
+# ---------------------------------------------------------------------------------------------
+# The batch axis equals N single flights
+# ---------------------------------------------------------------------------------------------
+BATCH_CASES = {
+    "rls": lambda: RLSEstimator(products=True, bias=True, tau_motor_s=0.02),
+    "rls-limits": lambda: RLSEstimator(forgetting_time_s=1.0, cov_trace_max=2.0, cov_eig_max=0.5, reset_min_eig=1e-6),
+    "iv": lambda: IVEstimator(bias=True),
+    "composite": lambda: CompositeEstimator(bias=True),
+    "concurrent": lambda: ConcurrentLearningEstimator(stack_size=5, record_interval_s=0.02),
+    "drem": lambda: DREMEstimator(products=True),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BATCH_CASES))
+def test_batch_axis_equals_single_flights(name):
+    data = simulate(tensor(products=PRODUCTS), dt_s=0.005, duration_s=2.0, n_flights=3, seed=9,
+                    gyro_noise_rad_s=0.01, bias_nm=BIAS_NM)
+    batch = BATCH_CASES[name]()
+    final = run_batch(batch, data)
+    answers = {m: getattr(batch, m)() for m in ("ci95_kg_m2", "products_kg_m2", "torque_bias_nm")}
+    w1_batch = np.column_stack(batch.w1)
+    for i in range(data.n_flights):
+        single = BATCH_CASES[name]()
+        one = run_single(single, data, i)
+        assert all(isinstance(v, float) for v in single.inertia_kg_m2)
+        assert all(isinstance(v, float) for v in single.w1)
+        assert np.max(np.abs(one - final[i])) < 1e-12
+        assert np.max(np.abs(np.array(single.w1) - w1_batch[i])) < 1e-12
+        for m, value in answers.items():
+            other = getattr(single, m)()
+            assert (value is None) == (other is None)
+            if value is not None:
+                assert np.max(np.abs(np.array(other) - np.column_stack(value)[i])) < 1e-12
+
+
+# ---------------------------------------------------------------------------------------------
+# RLS options behave as documented
+# ---------------------------------------------------------------------------------------------
+def test_rls_covariance_limits_and_resetting():
+    data = clean_data()
+    bounded = RLSEstimator(forgetting_time_s=0.5, cov_trace_max=1.0)
+    run_batch(bounded, data)
+    assert np.all(np.trace(bounded._p, axis1=1, axis2=2) <= 1.0 + 1e-12)
+    capped = RLSEstimator(forgetting_time_s=0.5, cov_eig_max=0.2)
+    run_batch(capped, data)
+    assert np.all(np.linalg.eigvalsh(capped._p) <= 0.2 + 1e-12)
+    resetting = RLSEstimator(reset_min_eig=1e-3)
+    final = run_batch(resetting, data)
+    assert resetting.n_resets > 0
+    assert np.all(rel_err(final) < 1e-3)
+    forgetting = RLSEstimator(forgetting_time_s=2.0)
+    assert np.all(rel_err(run_batch(forgetting, data)) < 1e-4)
+
+
+# ---------------------------------------------------------------------------------------------
+# Robust modifications
+# ---------------------------------------------------------------------------------------------
+def test_projection_returns_consistent_inertia_and_is_the_nearest_point():
+    rng = np.random.default_rng(10)
+    x = rng.uniform(-0.005, 0.03, size=(400, 3))
+    lo, hi = 1e-3, 0.02
+    p = np.column_stack(project_inertia(x[:, 0], x[:, 1], x[:, 2], lower_kg_m2=lo, upper_kg_m2=hi))
+    assert np.all(is_consistent_inertia(p[:, 0], p[:, 1], p[:, 2]))
+    assert np.all((p >= lo - 1e-15) & (p <= hi + 1e-15))
+    # Idempotent, and points already inside are untouched.
+    again = np.column_stack(project_inertia(p[:, 0], p[:, 1], p[:, 2], lower_kg_m2=lo, upper_kg_m2=hi))
+    assert np.max(np.abs(again - p)) < 1e-15
+    # Nearest point of a convex set: (x − P(x))·(z − P(x)) ≤ 0 for every feasible z.
+    z = rng.uniform(lo, hi, size=(4000, 3))
+    z = z[is_consistent_inertia(z[:, 0], z[:, 1], z[:, 2])]
+    vi = np.einsum("ij,ikj->ik", x - p, z[None, :, :] - p[:, None, :])
+    assert np.max(vi) < 1e-14
+    # Floats give the same answer as arrays.
+    for i in range(0, 400, 40):
+        one = project_inertia(*(float(v) for v in x[i]), lower_kg_m2=lo, upper_kg_m2=hi)
+        assert all(isinstance(v, float) for v in one)
+        assert np.max(np.abs(np.array(one) - p[i])) < 1e-15
+    # Table 1's nearly flat disk breaking the triangle inequality is moved onto it.
+    flat = project_inertia(0.0069, 0.0069, 0.0150)
+    assert flat[0] + flat[1] >= flat[2] - 1e-15
+    assert is_consistent_inertia(*flat)
+
+
+def test_projection_per_axis_bounds_and_margin():
+    p = project_inertia(np.array([0.001, 0.02]), np.array([0.007, 0.007]), np.array([0.013, 0.013]),
+                        lower_kg_m2=(0.005, 0.005, 0.01), upper_kg_m2=(0.01, 0.01, 0.02), triangle_margin_kg_m2=1e-4)
+    p = np.column_stack(p)
+    assert np.all(p >= np.array([0.005, 0.005, 0.01]) - 1e-15) and np.all(p <= np.array([0.01, 0.01, 0.02]) + 1e-15)
+    assert np.all(p[:, 0] + p[:, 1] >= p[:, 2] + 1e-4 - 1e-15)
+    with pytest.raises(ValueError):
+        project_inertia(0.01, 0.01, 0.01, lower_kg_m2=0.0)
+
+
+def test_sigma_e_modification_and_dead_zone():
+    theta, nominal = np.array([0.01, 0.02]), np.array([0.01, 0.01])
+    assert np.allclose(sigma_modification(np.array([1.0, 1.0]), theta, nominal, 2.0), [1.0, 0.98])
+    assert sigma_modification(1.0, 0.02, 0.01, 2.0) == pytest.approx(0.98)
+    assert np.allclose(e_modification(np.zeros(2), theta, nominal, np.array([0.0, -3.0]), 0.5), [0.0, -0.015])
+    assert dead_zone(0.05, 0.1) == 0.0 and dead_zone(-0.3, 0.1) == pytest.approx(-0.2)
+    assert isinstance(dead_zone(0.5, 0.1), float)
+    assert np.allclose(dead_zone(np.array([0.05, 0.3, -0.3]), 0.1), [0.0, 0.2, -0.2])
+    assert np.allclose(dead_zone_gate(np.array([0.05, 0.3]), 0.1), [0.0, 1.0])
+    assert dead_zone_gate(0.3, 0.1) == 1.0
+
+
+# ---------------------------------------------------------------------------------------------
+# The registry
+# ---------------------------------------------------------------------------------------------
+def test_registry_builds_every_estimator_with_defaults():
+    assert set(ZOO) == {"rls", "iv", "composite", "concurrent", "drem"}
+    data = clean_data()
+    for name, cls in ZOO.items():
+        est = make_estimator(name)
+        assert isinstance(est, Estimator) and est.name == name and isinstance(est, cls)
+        reset_single(est)
+        for k in range(30):
+            est.update(data.signals(k, 0), data.dt_s)
+        assert all(isinstance(v, float) and v > 0 for v in est.inertia_kg_m2)
+        assert np.allclose(est.w1, w1_from_inertia(*est.inertia_kg_m2)) or name == "composite"
+        assert isinstance(est.diagnostics(), dict)
+        reset_batch(est, 2)
+        est.update(data.signals(0), data.dt_s)
+        assert all(np.shape(v) == (2,) for v in est.inertia_kg_m2)
+    with pytest.raises(ValueError):
+        make_estimator("kalman")
+    np.testing.assert_allclose(NOMINAL, [0.0069, 0.0069, 0.0129])
