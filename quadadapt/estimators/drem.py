@@ -105,7 +105,11 @@ class DREMEstimator(RegressionEstimator):
         lam = np.maximum(lam, 0.0)  # PSD up to roundoff
         delta = np.prod(lam, axis=1)
         # adj(Ω_n) = Q·diag(Π_{j≠i} λ_j)·Qᵀ
-        others = np.stack([np.prod(np.delete(lam, i, axis=1), axis=1) for i in range(p)], axis=1)
+        # Π_{j≠i} λ_j from prefix and suffix products (no division: λ may be 0).
+        ones = np.ones((lam.shape[0], 1))
+        prefix = np.cumprod(np.concatenate([ones, lam[:, :-1]], axis=1), axis=1)
+        suffix = np.cumprod(np.concatenate([ones, lam[:, :0:-1]], axis=1), axis=1)[:, ::-1]
+        others = prefix * suffix
         mixed = np.einsum("nij,nj,nkj,nk->ni", q, others, q, yn)
         delta = np.where(ok, delta, 0.0)
         mixed = np.where(ok[:, None], mixed, 0.0)
