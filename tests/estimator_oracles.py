@@ -106,13 +106,18 @@ def simulate(
     substeps: int = 4,
     alpha: float = 20.0,
     freq_scale: float = 1.0,
+    steps_nm: float = 0.0,
+    step_s: float = 0.1,
 ) -> FlightData:
     """Open-loop exciting flights: τ_cmd = Σ sines − c·ν_meas (weak damping keeps rates bounded).
 
     process_noise_nm: white torque per period acting on the plant, unknown to the estimator.
     torque_report_noise_nm: white noise on the torque the estimator is told (not on the plant).
     gyro_noise_rad_s: white noise on the sampled rates (plant and controller see it via c·ν_meas).
-    freq_scale: multiplies the excitation frequencies (faster torque shows a rotor lag more).
+    freq_scale: multiplies the excitation frequencies.
+    steps_nm / step_s: adds random torque steps (std steps_nm, a new level every step_s): a broad
+        spectrum, where a rotor lag shows (with smooth open-loop sines its error is nearly
+        orthogonal to ν̇: τ ≈ τ_cmd − T·τ̇_cmd).
     """
     rng = np.random.default_rng(seed)
     k_total = int(round(duration_s / dt_s))
@@ -126,10 +131,14 @@ def simulate(
     out_tau = np.empty((k_total, n_flights, 3))
     h = dt_s / substeps
     w2pi = 2 * np.pi * _FREQ_HZ * freq_scale  # (3, 2)
+    steps = np.zeros((n_flights, 3))
+    per_step = max(1, int(round(step_s / dt_s)))
     for k in range(k_total):
         t = k * dt_s
+        if steps_nm and k % per_step == 0:
+            steps = steps_nm * rng.standard_normal((n_flights, 3))
         meas = nu + gyro_noise_rad_s * rng.standard_normal((n_flights, 3)) if gyro_noise_rad_s else nu.copy()
-        cmd = amplitude_nm * np.sin(w2pi[None] * t + phase).sum(axis=2) - damping_nm_s * meas
+        cmd = amplitude_nm * np.sin(w2pi[None] * t + phase).sum(axis=2) - damping_nm_s * meas + steps
         w = process_noise_nm * rng.standard_normal((n_flights, 3)) if process_noise_nm else 0.0
         out_meas[k], out_true[k] = meas, nu
         out_tau[k] = cmd + (torque_report_noise_nm * rng.standard_normal((n_flights, 3)) if torque_report_noise_nm else 0.0)

@@ -145,7 +145,7 @@ def test_without_the_bias_term_a_bias_corrupts_the_estimate():
 
 
 def test_full_tensor_recovers_the_products_of_inertia():
-    data = simulate(tensor(products=PRODUCTS), dt_s=0.005, duration_s=20.0, seed=4)
+    data = simulate(tensor(products=PRODUCTS), dt_s=0.005, duration_s=12.0, seed=4)
     est = RLSEstimator(products=True)
     final = run_batch(est, data)
     assert np.all(rel_err(final) < 1e-4)
@@ -158,14 +158,14 @@ def test_full_tensor_recovers_the_products_of_inertia():
 
 
 def test_lag_model_removes_the_bias_of_lagged_rotors():
-    # Faster excitation (×3) so the lag matters; with slow open-loop torque the lag's error is
-    # nearly orthogonal to ν̇ (τ ≈ τ_cmd − T·τ̇_cmd) and biases little.
-    data = simulate(tensor(), dt_s=0.005, duration_s=20.0, seed=5, tau_motor_s=0.03, freq_scale=3.0)
+    # Random torque steps (a broad spectrum, like a feedback loop's torque) so the lag matters;
+    # with smooth open-loop sines alone its error is nearly orthogonal to ν̇ and biases little.
+    data = simulate(tensor(), dt_s=0.005, duration_s=12.0, seed=5, tau_motor_s=0.03, steps_nm=0.01)
     biased = run_batch(RLSEstimator(), data)
     modelled = run_batch(RLSEstimator(tau_motor_s=0.03), data)
     print("\nlag 30 ms: error % without the lag model", np.round(100 * (biased / TRUE_DIAG - 1), 4),
           "with it", np.round(100 * (modelled / TRUE_DIAG - 1), 5))
-    assert np.max(rel_err(biased)) > 2e-3
+    assert np.all(rel_err(biased) > 0.02)
     assert np.all(rel_err(modelled) < 1e-4), modelled / TRUE_DIAG - 1
     assert np.all(rel_err(run_batch(DREMEstimator(tau_motor_s=0.03), data)) < 1e-4)
 
@@ -174,15 +174,15 @@ def test_lag_model_removes_the_bias_of_lagged_rotors():
 # Gyro noise: plain LS stalls at a biased value, IV does not
 # ---------------------------------------------------------------------------------------------
 def test_instrumental_variables_stay_unbiased_under_gyro_noise():
-    data = simulate(tensor(), dt_s=0.01, duration_s=200.0, n_flights=4, seed=6, gyro_noise_rad_s=0.02, substeps=2)
-    every = 2500  # 25 s
+    data = simulate(tensor(), dt_s=0.01, duration_s=160.0, n_flights=4, seed=6, gyro_noise_rad_s=0.02, substeps=2)
+    every = 2000  # 20 s
     _, hist_ls = run_batch(RLSEstimator(window_s=0.05), data, record_every=every)
     _, hist_iv = run_batch(IVEstimator(window_s=0.05), data, record_every=every)
-    # Mean over flights and axes of |error| at 25, 50, 100, 200 s.
+    # Mean over flights and axes of |error| at 20, 40, 80, 160 s.
     idx = [0, 1, 3, 7]
     e_ls = np.abs(hist_ls[idx] / TRUE_DIAG - 1).mean(axis=(1, 2))
     e_iv = np.abs(hist_iv[idx] / TRUE_DIAG - 1).mean(axis=(1, 2))
-    print("\nmean |error| at 25/50/100/200 s: LS", np.round(100 * e_ls, 3), "% IV", np.round(100 * e_iv, 3), "%")
+    print("\nmean |error| at 20/40/80/160 s: LS", np.round(100 * e_ls, 3), "% IV", np.round(100 * e_iv, 3), "%")
     # LS: a bias that does not shrink with data (stalls within ±20 % of its 25 s value).
     assert e_ls[-1] > 0.02 and abs(e_ls[-1] / e_ls[0] - 1) < 0.2
     # IV: falls with data length (variance-limited, about 1/√T: ×8 data → ≈ ÷2.8), ending far
@@ -224,6 +224,22 @@ def test_iv_interval_covers_the_truth_under_process_torque_noise():
     print("\nIV 95 % interval coverage per axis:", per_axis, "pooled", inside.mean())
     assert np.all((per_axis >= 0.89) & (per_axis <= 0.99))
     assert 0.92 <= inside.mean() <= 0.98
+
+
+def test_iv_interval_covers_the_truth_under_gyro_noise_where_the_ls_interval_does_not():
+    # Gyro white noise: LS is biased and its interval, centred on the biased value, misses; the IV
+    # interval (sandwich with the lag-1 term of the MA(1) residuals) covers.
+    n = 200
+    data = simulate(tensor(), dt_s=0.01, duration_s=30.0, n_flights=n, seed=11, gyro_noise_rad_s=0.005, substeps=2)
+    coverage = {}
+    for est in (IVEstimator(window_s=0.05), RLSEstimator(window_s=0.05)):
+        final = run_batch(est, data)
+        half = np.column_stack(est.ci95_kg_m2())
+        coverage[est.name] = (np.abs(final - TRUE_DIAG) <= half).mean(axis=0)
+    print("\ngyro noise 0.005 rad/s, 30 s: coverage per axis IV", coverage["iv"], "LS", coverage["rls"])
+    assert np.all((coverage["iv"] >= 0.89) & (coverage["iv"] <= 0.99))
+    assert 0.92 <= coverage["iv"].mean() <= 0.98
+    assert np.all(coverage["rls"] < 0.5)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -167,4 +167,6 @@ class CompositeEstimator(RegressionEstimator):
         return from_rows(self._w1, self._like)
 
     def diagnostics(self) -> dict[str, Any]:
-        return super().diagnostics()
+        out = super().diagnostics()
+        out["w1"] = self.w1
+        return out

@@ -18,8 +18,8 @@ remains valid when the torque is computed from noisy rates. The estimate solves
 
 with the same forgetting/limiting options as RLS. Interval: the IV sandwich
 Cov = P·(w_prior·I + Σ_a s²_a Σ z_a z_aᵀ)·Pᵀ (Söderström & Stoica 1989, eq. 8.23) with s²_a the
-mean square residual per axis at the current estimate. Caveat: consecutive windows share an end sample, so
-the residuals are MA(1)-correlated under gyro noise and the interval is approximate there.
+mean square residual per axis at the current estimate, plus the lag-1 term (Newey & West 1987):
+consecutive windows share an end sample, so under gyro noise the residuals are MA(1)-correlated.
 
 Limits: squared-rate columns (p², q², r², only with products) have noise mean σ², a small
 remaining bias ∝ σ²/ν²; the instrument needs the flight's regressor to change slowly compared
@@ -58,7 +58,8 @@ class IVEstimator(RLSEstimator):
         self._past.append(phi_s)
         if len(self._past) <= self.instrument_delay_windows:
             return False
-        return self._past[0]
+        self._z_now = self._past[0]
+        return self._z_now
 
     def _reset_state(self, n: int) -> None:
         super()._reset_state(n)
@@ -69,6 +70,14 @@ class IVEstimator(RLSEstimator):
         self._syy = np.zeros((n, 3))
         self._sfy = np.zeros((n, 3, p))
         self._sff = np.zeros((n, 3, p, p))
+        # Lag-1 statistics: consecutive windows share an end sample, so under gyro noise the
+        # residuals are MA(1) (correlation ≈ −½); ignoring it overstates the variance ~2×.
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # (φ, y, z) of the last point
+        self._syy1 = np.zeros((n, 3))
+        self._sfy1 = np.zeros((n, 3, p))
+        self._sff1 = np.zeros((n, 3, p, p))
+        self._gram1 = np.zeros((n, 3, p, p))  # Σ z_k z_{k−1}ᵀ per axis
+        self._pairs = np.zeros(n)
 
     def _account(self, theta_s, phi_s, y, eps, den) -> None:
         lam = self._last_lambda
@@ -82,3 +91,33 @@ class IVEstimator(RLSEstimator):
             + np.einsum("nj,najk,nk->na", theta_s, self._sff, theta_s)
         )
         self._cost = np.maximum(cost, 0.0)
+        z = self._z_now
+        self._syy1 *= lam
+        self._sfy1 *= lam
+        self._sff1 *= lam
+        self._gram1 *= lam * lam
+        self._pairs *= lam
+        if self._prev is not None:
+            f0, y0, z0 = self._prev
+            self._syy1 += y * y0
+            self._sfy1 += phi_s * y0[:, :, None] + f0 * y[:, :, None]
+            self._sff1 += phi_s[:, :, :, None] * f0[:, :, None, :]
+            self._gram1 += z[:, :, :, None] * z0[:, :, None, :]
+            self._pairs += 1.0
+        self._prev = (phi_s, y, z)
+        self._theta_s_now = theta_s
+
+    def _meat(self) -> np.ndarray:
+        """White part plus the lag-1 (Newey–West, weight 1: the residuals are MA(1)) part:
+        Σ_a c_a·(H_a + H_aᵀ), c_a the lag-1 residual autocovariance, H_a = Σ z_k z_{k−1}ᵀ."""
+        meat = super()._meat()
+        th = self._theta / self._scale
+        cross = (
+            self._syy1
+            - np.einsum("naj,nj->na", self._sfy1, th)
+            + np.einsum("nj,najk,nk->na", th, self._sff1, th)
+        )
+        dof = np.maximum(self._pairs - self.layout.n / 3.0, 1.0)
+        c = cross / dof[:, None]
+        lag = np.einsum("na,naij->nij", c, self._gram1)
+        return meat + lag + np.swapaxes(lag, 1, 2)

@@ -144,8 +144,9 @@ class RLSEstimator(RegressionEstimator):
         self._prior_w2 = np.ones(n)  # weight² of the prior pseudo-observation in the sandwich
         self.n_resets = 0
 
-    def _instrument(self, phi_s: np.ndarray) -> np.ndarray | None:
-        """The instrument rows for this point (None: RLS itself; the IV subclass overrides)."""
+    def _instrument(self, phi_s: np.ndarray) -> Any:
+        """The instrument rows (N, 3, p) for this point; None: RLS itself (z = φ); False: no
+        instrument yet, skip the point. The IV subclass overrides it."""
         return None
 
     def _step(self, sig: RateSignals, nu: np.ndarray, point: RegressionPoint | None, dt_s: float) -> None:
@@ -197,12 +198,16 @@ class RLSEstimator(RegressionEstimator):
                     self.n_resets += int(reset.sum())
         return p_mat
 
-    def covariance_rows(self) -> np.ndarray:
-        """Cov(θ) in SI units (N, p, p), the sandwich of the module docstring."""
+    def _meat(self) -> np.ndarray:
+        """The sandwich's middle (N, p, p), scaled units."""
         p = self.layout.n
         dof = np.maximum(self._rows - p / 3.0, 1.0)
         s2 = self._cost / dof  # (N, 3)
-        meat = self._prior_w2[:, None, None] * np.eye(p)[None] + np.einsum("na,naij->nij", s2, self._gram)
+        return self._prior_w2[:, None, None] * np.eye(p)[None] + np.einsum("na,naij->nij", s2, self._gram)
+
+    def covariance_rows(self) -> np.ndarray:
+        """Cov(θ) in SI units (N, p, p), the sandwich of the module docstring."""
+        meat = self._meat()
         cov_s = np.einsum("nij,njk,nlk->nil", self._p, meat, self._p)
         return cov_s * self._scale[:, :, None] * self._scale[:, None, :]
 
