@@ -123,6 +123,13 @@ def test_composite_converges_in_closed_loop_and_beats_the_tracking_law_alone():
     assert np.all(rel_err(pe_only[-1]) < 1e-4)
 
 
+@pytest.mark.parametrize("name", ["rls", "iv", "concurrent", "drem"])
+def test_regression_estimators_converge_in_the_control_role(name):
+    # Their estimates feed τ = −Ŵ2·s from the start (13–8 % off), 4 s at 250 Hz.
+    hist = fly_closed_loop(ZOO[name](), tensor(), dt_s=0.004, duration_s=4.0)
+    assert np.all(rel_err(hist[-1]) < 2e-5), hist[-1] / TRUE_DIAG - 1
+
+
 # ---------------------------------------------------------------------------------------------
 # Options: torque bias, full tensor, rotor lag
 # ---------------------------------------------------------------------------------------------

@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import RateSignals, as_rows, from_rows
+from .base import RateSignals, Vec3, as_rows, from_rows
 from .regression import RegressionEstimator, RegressionPoint, make_regression
 from .robust import project_inertia
 
@@ -103,7 +103,7 @@ class CompositeEstimator(RegressionEstimator):
         self.project = bool(project)
         self.box_rel = (float(box_rel[0]), float(box_rel[1]))
 
-    def reset(self, w1_0, inertia_0_kg_m2) -> None:
+    def reset(self, w1_0: Vec3, inertia_0_kg_m2: Vec3) -> None:
         super().reset(w1_0, inertia_0_kg_m2)
         self._w1 = as_rows(w1_0) * np.ones((self._theta.shape[0], 1))
         i0 = self._theta0[:, :3]
@@ -163,8 +163,8 @@ class CompositeEstimator(RegressionEstimator):
         return np.column_stack(proj)
 
     @property
-    def w1(self):
-        return from_rows(self._w1, self._like)
+    def w1(self) -> Vec3:
+        return from_rows(self._w1.copy(), self._like)
 
     def diagnostics(self) -> dict[str, Any]:
         out = super().diagnostics()

@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import Estimator, RateSignals, as_rows, from_rows, w1_from_inertia
+from .base import Estimator, RateSignals, Vec3, as_rows, from_rows, w1_from_inertia
 
 # Layout of the primitive signals the forms filter/sum (one row per flight):
 #   0:3 rate increments Δν (rad/s), 3:9 ∫(pp, qq, rr, qr, pr, pq) dt, 9:12 ∫τ dt, 12 ∫1 dt.
@@ -255,7 +255,7 @@ class RegressionEstimator(Estimator):
         self._scale = np.ones((1, self.layout.n))
 
     # -- life cycle ---------------------------------------------------------------------------
-    def reset(self, w1_0, inertia_0_kg_m2) -> None:
+    def reset(self, w1_0: Vec3, inertia_0_kg_m2: Vec3) -> None:
         self._like = inertia_0_kg_m2[0]
         i0 = as_rows(inertia_0_kg_m2)
         n = i0.shape[0]
@@ -278,6 +278,8 @@ class RegressionEstimator(Estimator):
         """Estimator-specific state (called by reset after θ and the scale are set)."""
 
     def update(self, sig: RateSignals, dt_s: float) -> None:
+        # The regression sees every period (it integrates increments); the estimator's own step
+        # may or may not use the point.
         nu = as_rows(sig.nu_rad_s)
         point = self.regression.update(nu, as_rows(sig.tau_cmd_nm), dt_s)
         self._step(sig, nu, point, dt_s)
@@ -301,23 +303,24 @@ class RegressionEstimator(Estimator):
         return self._theta.copy()
 
     # -- answers ------------------------------------------------------------------------------
+    # Copies: a caller may keep the answers (a log), and the state is updated in place.
     @property
-    def inertia_kg_m2(self):
-        return from_rows(self._theta[:, :3], self._like)
+    def inertia_kg_m2(self) -> Vec3:
+        return from_rows(self._theta[:, :3].copy(), self._like)
 
     @property
-    def w1(self):
+    def w1(self) -> Vec3:
         return w1_from_inertia(*self.inertia_kg_m2)
 
-    def products_kg_m2(self):
+    def products_kg_m2(self) -> Vec3 | None:
         if not self.layout.products:
             return None
-        return from_rows(self._theta[:, 3:6], self._like)
+        return from_rows(self._theta[:, 3:6].copy(), self._like)
 
-    def torque_bias_nm(self):
+    def torque_bias_nm(self) -> Vec3 | None:
         if not self.layout.bias:
             return None
-        return from_rows(self._theta[:, self.layout.n_inertia:], self._like)
+        return from_rows(self._theta[:, self.layout.n_inertia:].copy(), self._like)
 
     def diagnostics(self) -> dict[str, Any]:
         return {"regression_points": self.regression.n_points}

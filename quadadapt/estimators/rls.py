@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from .base import RateSignals, from_rows
+from .base import RateSignals, Vec3, from_rows
 from .regression import RegressionEstimator, RegressionPoint, make_regression
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
@@ -211,7 +211,7 @@ class RLSEstimator(RegressionEstimator):
         cov_s = np.einsum("nij,njk,nlk->nil", self._p, meat, self._p)
         return cov_s * self._scale[:, :, None] * self._scale[:, None, :]
 
-    def ci95_kg_m2(self):
+    def ci95_kg_m2(self) -> Vec3:
         cov = self.covariance_rows()
         half = Z95 * np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2)[:, :3], 0.0))
         return from_rows(half, self._like)
