@@ -7,9 +7,11 @@ E[φ(y − φᵀθ)] = 0 are solved by a θ shrunk toward zero, however long one
 (Söderström & Stoica 1989, §7.3 and ch. 8).
 
 Instruments: the regressor rows of the window ``instrument_delay_windows`` windows earlier
-(default 2). With disjoint windows, window w and window w−2 share no rate sample (w−1 shares one
-end sample with w), so the instrument's noise is independent of the current residual, while the
-true regressor, a slowly varying function of the flight, stays strongly correlated with it. The
+(default 1) *without its last period* (``RegressionPoint.phi_head``). Window w−1 shares its end
+sample with window w; dropping its last period leaves no shared rate sample, so the instrument's
+noise is independent of the current residual, while the true regressor stays strongly correlated
+with it (the delay is about one window; measured: with 50 ms windows the full window two back,
+100 ms, gave 1.5 % after 80 s where the head of the previous one gives about half that). The
 instrument is causal: in closed loop the past state does not depend on future gyro noise, so it
 remains valid when the torque is computed from noisy rates. The estimate solves
 Σ z·(y − φᵀθ) = 0 recursively (Söderström & Stoica 1989, §8.2; Ljung 1999, §7.6):
@@ -39,23 +41,27 @@ from .rls import RLSEstimator
 class IVEstimator(RLSEstimator):
     """Recursive instrumental-variable estimator on the window-form torque regression.
 
-    Parameters: as :class:`.RLSEstimator` (``form`` must be ``"window"``), plus
-    instrument_delay_windows: how many windows back the instrument rows come from (≥ 2 so that
-        no rate sample is shared with the current window).
+    Parameters: as :class:`.RLSEstimator` (``form`` must be ``"window"``, ``window_s`` at least two
+    control periods), plus
+    instrument_delay_windows: how many windows back the instrument rows come from (≥ 1; the
+        window's last period is always left out, so no rate sample is shared).
     """
 
     name = "iv"
 
-    def __init__(self, instrument_delay_windows: int = 2, form: str = "window", **kwargs: Any) -> None:
+    def __init__(self, instrument_delay_windows: int = 1, form: str = "window", **kwargs: Any) -> None:
         if form != "window":
             raise ValueError("the IV estimator needs the window form (disjoint windows make the instrument independent)")
-        if int(instrument_delay_windows) < 2:
-            raise ValueError("instrument_delay_windows must be ≥ 2 (window w−1 shares a rate sample with w)")
+        if int(instrument_delay_windows) < 1:
+            raise ValueError("instrument_delay_windows must be ≥ 1")
         super().__init__(form="window", **kwargs)
         self.instrument_delay_windows = int(instrument_delay_windows)
 
     def _instrument(self, phi_s: np.ndarray) -> Any:
-        self._past.append(phi_s)
+        head = self._point_now.phi_head
+        if head is None:
+            raise ValueError("the IV estimator needs windows of at least two control periods")
+        self._past.append(head * (self._scale[:, None, :] / self.row_std_nm))
         if len(self._past) <= self.instrument_delay_windows:
             return False
         self._z_now = self._past[0]
@@ -119,5 +125,9 @@ class IVEstimator(RLSEstimator):
         )
         dof = np.maximum(self._pairs - self.layout.n / 3.0, 1.0)
         c = cross / dof[:, None]
+        # A valid MA(1) autocovariance has |γ1| ≤ γ0/2; within it the meat is positive
+        # semidefinite (an unclipped sample estimate can make a variance negative).
+        s2 = self._cost / np.maximum(self._rows - self.layout.n / 3.0, 1.0)
+        c = np.clip(c, -0.5 * s2, 0.5 * s2)
         lag = np.einsum("na,naij->nij", c, self._gram1)
         return meat + lag + np.swapaxes(lag, 1, 2)

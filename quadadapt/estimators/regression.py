@@ -112,12 +112,15 @@ class RegressionPoint:
 
     prim: the normalised primitives it was built from (N, 13), for estimators that need the
     filtered ν̇, f = (qr, pr, pq) or τ separately. span_s: the time the point summarises (the window
-    length, or the control period for the filter form)."""
+    length, or the control period for the filter form). phi_head (window form, windows of ≥ 2
+    periods): Φ of the same window without its last period, so it shares no rate sample with the
+    next window (an instrument for it)."""
 
     phi: np.ndarray
     y: np.ndarray
     prim: np.ndarray
     span_s: float
+    phi_head: np.ndarray | None = None
 
 
 class TorqueRegression:
@@ -201,11 +204,14 @@ class TorqueRegression:
                 self._acc = g * self._acc + ((1.0 - g) / dt_s) * inc
                 point = self._point(self._acc.copy(), dt_s)
             else:
-                self._acc += inc
+                head = self._acc
+                self._acc = self._acc + inc
                 self._count += 1
                 if self._count >= max(1, int(round(self.window_s / dt_s))):
                     span = self._acc[0, 12]
                     point = self._point(self._acc / self._acc[:, 12:13], span)
+                    if self._count >= 2:
+                        point.phi_head = regressor_from_primitives(head / head[:, 12:13], self.layout)[0]
                     self._acc = np.zeros_like(self._acc)
                     self._count = 0
         elif self.tau_motor_s is not None:

@@ -153,6 +153,7 @@ class RLSEstimator(RegressionEstimator):
         if point is None:
             return
         phi_s, y_s = self.whitened(point)
+        self._point_now = point
         z = self._instrument(phi_s)
         if z is False:  # the instrument is not available yet
             return
