@@ -111,7 +111,6 @@ class IVEstimator(RLSEstimator):
             self._gram1 += z[:, :, :, None] * z0[:, :, None, :]
             self._pairs += 1.0
         self._prev = (phi_s, y, z)
-        self._theta_s_now = theta_s
 
     def _meat(self) -> np.ndarray:
         """White part plus the lag-1 (Newey–West, weight 1: the residuals are MA(1)) part:
