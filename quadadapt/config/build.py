@@ -14,9 +14,11 @@ from quadadapt.control.kinematics import j2_inverse, quat_from_euler_zyx
 from quadadapt.control.law import ControlLaw, ControlLawGains, outer_loop
 from quadadapt.control.mixer import Mixer
 from quadadapt.control.xp import ARRAY, FLOAT
+from quadadapt.estimators.base import Estimator
 from quadadapt.estimators.paper import PaperLaw, PaperLawParams
+from quadadapt.estimators.zoo import ZOO
 from quadadapt.plant.vehicle import GroundTruth, Vehicle, build_model, nominal_mixer
-from quadadapt.scenario import Scenario
+from quadadapt.scenario import Scenario, to_plain
 
 
 def build_vehicle(scenario: Scenario) -> Vehicle:
@@ -56,18 +58,64 @@ def law_gains(scenarios: Sequence[Scenario], xp=FLOAT) -> ControlLawGains:
     )
 
 
-def paper_params(scenarios: Sequence[Scenario], xp=FLOAT) -> PaperLawParams:
-    """The paper's law as the controller section configures it (the control-role estimator)."""
-    c = [s.controller for s in scenarios]
+def paper_params(scenarios: Sequence[Scenario], xp=FLOAT, sections: Sequence | None = None) -> PaperLawParams:
+    """The paper's law as the controller section configures it (the control-role estimator), or
+    as ``sections`` (one PaperEstimatorSection per flight) configure a shadow copy."""
+    c = [s.controller for s in scenarios] if sections is None else list(sections)
     nominal = [np.array(s.vehicle.nominal.inertia_kg_m2) for s in scenarios]
     first = c[0]
+    adapt = scenarios[0].controller.variant == "adaptive" if sections is None else True
     return PaperLawParams(
         gamma1=_stack([x.gamma1 for x in c], xp), gamma2=_stack([x.gamma2 for x in c], xp), law=first.law,
-        adapt=first.variant == "adaptive", projection=first.projection.enabled,
+        adapt=adapt, projection=first.projection.enabled,
         inertia_min_kg_m2=_vec([n * x.projection.inertia_min_scale for n, x in zip(nominal, c)], xp),
         inertia_max_kg_m2=_vec([n * x.projection.inertia_max_scale for n, x in zip(nominal, c)], xp),
         w1_bound=_stack([x.projection.w1_bound for x in c], xp), pause_on_saturation=first.pause_on_saturation,
+        sigma_1_s=first.robust.sigma_1_s, e_mod_gain=first.robust.e_mod_gain,
+        dead_zone_rad_s=first.robust.dead_zone_rad_s, consistent_projection=first.projection.consistent,
     )
+
+
+# Schema fields of a zoo section that are not constructor arguments of its estimator.
+_NOT_ARGUMENTS = {"type", "name", "torque", "expect_error_pct"}
+
+
+def _zoo_estimator(section, scenario: Scenario) -> Estimator:
+    """A zoo estimator from its scenario section; ``torque: lagged`` models the rotors' lag with
+    the nominal motor time constant (unless tau_motor_s is given)."""
+    kwargs = {k: v for k, v in to_plain(section).items() if k not in _NOT_ARGUMENTS}
+    if section.torque == "lagged":
+        rotors = scenario.rotors
+        nominal_tau = rotors.tau_m_s if rotors.mode == "limited" and rotors.tau_m_s > 0 else None
+        kwargs["tau_motor_s"] = section.tau_motor_s if section.tau_motor_s is not None else nominal_tau
+    else:
+        kwargs["tau_motor_s"] = None
+    est = ZOO[section.type](**kwargs)
+    est.name = section.name
+    return est
+
+
+def estimators(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=FLOAT) -> tuple[Estimator, list[Estimator]]:
+    """(the control-role estimator, the shadow estimators), each reset to its starting
+    estimates. Every flight of a batch shares the estimators section (checked by the batch)."""
+    first = scenarios[0]
+    starts = [starting_estimates(s, t) for s, t in zip(scenarios, truths)]
+    plain = [scenario.initial_estimates() for scenario in scenarios]
+    built: dict[str, Estimator] = {}
+    for i, section in enumerate(first.estimators):
+        if section.type == "paper":
+            est = PaperLaw(paper_params(scenarios, xp, [s.estimators[i] for s in scenarios]), xp, name=section.name)
+        else:
+            est = _zoo_estimator(section, first)
+        est.reset(_vec([w1 for w1, _ in plain], xp), _vec([w2 for _, w2 in plain], xp))
+        built[section.name] = est
+    chosen = first.controller.estimator
+    if chosen in built:
+        control = built.pop(chosen)
+    else:
+        control = PaperLaw(paper_params(scenarios, xp), xp)
+        control.reset(_vec([w1 for w1, _ in starts], xp), _vec([w2 for _, w2 in starts], xp))
+    return control, list(built.values())
 
 
 def control_law(scenarios: Sequence[Scenario], xp=FLOAT) -> ControlLaw:
@@ -77,12 +125,9 @@ def control_law(scenarios: Sequence[Scenario], xp=FLOAT) -> ControlLaw:
                       dt_s=scenarios[0].control_dt_s, xp=xp)
 
 
-def control_estimator(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=FLOAT) -> PaperLaw:
+def control_estimator(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=FLOAT) -> Estimator:
     """The estimator in the control role, reset to its starting estimates."""
-    est = PaperLaw(paper_params(scenarios, xp), xp)
-    starts = [starting_estimates(s, t) for s, t in zip(scenarios, truths)]
-    est.reset(_vec([w1 for w1, _ in starts], xp), _vec([w2 for _, w2 in starts], xp))
-    return est
+    return estimators(scenarios, truths, xp)[0]
 
 
 def starting_estimates(scenario: Scenario, truth: GroundTruth) -> tuple[np.ndarray, np.ndarray]:

@@ -150,6 +150,7 @@ class ProjectionSection(_Record):
     inertia_min_scale: Num(gt=0, le=1e3) = 0.25
     inertia_max_scale: Num(gt=0, le=1e3) = 4.0
     w1_bound: Num(gt=0, le=1e3) = 1.0
+    consistent: Bool = False  # also project onto physically consistent inertia (triangle inequalities)
 
     @model_validator(mode="after")
     def _order(self) -> ProjectionSection:
@@ -159,6 +160,15 @@ class ProjectionSection(_Record):
 
     def check(self, path: str = "") -> None:
         """Kept for callers of the old API: construction has already checked it."""
+
+
+@record
+class RobustSection(_Record):
+    """Robust modifications of the paper's law (all off by default; Ioannou & Sun 1996, §8.4)."""
+
+    sigma_1_s: Num(ge=0, le=1e6) = 0.0  # σ-modification: leakage towards the starting estimates
+    e_mod_gain: Num(ge=0, le=1e6) = 0.0  # e-modification: leakage scaled by |e|, s/rad
+    dead_zone_rad_s: Num(ge=0, le=1e3) = 0.0  # no adaptation while |e| is inside this band
 
 
 @record
@@ -177,6 +187,10 @@ class ControllerSection(_Record):
     tilt_limit_deg: Num(gt=0, lt=90) | None = None
     initial_estimate: Section(EstimateSection) = dataclasses.field(default_factory=EstimateSection)
     projection: Section(ProjectionSection) = dataclasses.field(default_factory=ProjectionSection)
+    robust: Section(RobustSection) = dataclasses.field(default_factory=RobustSection)
+    # Which estimator feeds the control law: "paper" (the law configured by this section) or the
+    # name of an entry of the top-level estimators: list.
+    estimator: SafeName = "paper"
 
 
 @record
@@ -302,6 +316,86 @@ class PaperEstimatorSection(_Record):
     law: Choice(*LAWS) = "corrected"
     pause_on_saturation: Bool = True
     projection: Section(ProjectionSection) = dataclasses.field(default_factory=ProjectionSection)
+    robust: Section(RobustSection) = dataclasses.field(default_factory=RobustSection)
+    expect_error_pct: Section(Bound, optional=True) | None = None  # what its final error must be (per axis, magnitude)
+
+
+# Options of the torque regression every zoo estimator is built on (estimators/regression.py).
+TORQUE_SOURCES = ("commanded", "lagged")
+
+
+@record
+class _RegressionOptions(_Record):
+    """torque: ``commanded`` (the mixer's torque as is) or ``lagged`` (through a first-order lag
+    with the nominal motor time constant rotors.tau_m_s, or tau_motor_s when given). bias: a
+    constant torque bias term (covers a CoM offset). products: the full tensor (Ixy, Ixz, Iyz).
+    prior_rel_std: the starting estimate's assumed relative standard deviation."""
+
+    name: SafeName = "estimator"
+    torque: Choice(*TORQUE_SOURCES) = "commanded"
+    tau_motor_s: Num(gt=0, le=10) | None = None
+    bias: Bool = False
+    products: Bool = False
+    filter_rate_1_s: Num(gt=0, le=1e4) = 20.0
+    prior_rel_std: Num(gt=0, le=1e3) = 0.5
+    expect_error_pct: Section(Bound, optional=True) | None = None  # what its final error must be (per axis, magnitude)
+
+
+@record
+class RLSEstimatorSection(_RegressionOptions):
+    """Recursive least squares on the integrated-momentum regression, with forgetting and
+    covariance limits (estimators/rls.py); gives 95 % intervals."""
+
+    type: Literal["rls"] = "rls"
+    name: SafeName = "rls"
+    form: Choice("window", "filter") = "window"
+    window_s: Num(ge=1e-4, le=100) = 0.05
+    forgetting_time_s: Num(gt=0, le=1e6) | None = None
+    cov_trace_max: Num(gt=0, le=1e12) | None = None
+    cov_eig_max: Num(gt=0, le=1e12) | None = None
+    reset_min_eig: Num(gt=0, le=1e12) | None = None
+    row_std_nm: Num(gt=0, le=1e3) = 1e-3
+
+
+@record
+class IVEstimatorSection(RLSEstimatorSection):
+    """Recursive instrumental variables: unbiased when the gyro is noisy (estimators/iv.py)."""
+
+    type: Literal["iv"] = "iv"
+    name: SafeName = "iv"
+    instrument_delay_windows: Int(ge=1, le=100) = 1
+
+
+@record
+class CompositeEstimatorSection(_RegressionOptions):
+    """The paper's tracking-error law plus a prediction-error term (estimators/composite.py)."""
+
+    type: Literal["composite"] = "composite"
+    name: SafeName = "composite"
+    gamma1: Num(**GAIN) = 30.0
+    gamma2: Num(**GAIN) = 0.1
+    pe_rate_1_s: Num(ge=0, le=1e6) = 20.0
+
+
+@record
+class ConcurrentEstimatorSection(_RegressionOptions):
+    """Concurrent learning with a min-eigenvalue data stack (estimators/concurrent.py)."""
+
+    type: Literal["concurrent"] = "concurrent"
+    name: SafeName = "concurrent"
+    rate_1_s: Num(ge=0, le=1e6) = 50.0
+    stack_size: Int(ge=1, le=1000) = 20
+    record_interval_s: Num(ge=1e-4, le=100) = 0.05
+
+
+@record
+class DREMEstimatorSection(_RegressionOptions):
+    """Dynamic regressor extension and mixing (estimators/drem.py)."""
+
+    type: Literal["drem"] = "drem"
+    name: SafeName = "drem"
+    rate_1_s: Num(ge=0, le=1e6) = 20.0
+    extension_forgetting_1_s: Num(ge=0, le=1e6) = 0.5
 
 
 @record
@@ -312,7 +406,8 @@ class IdentitySensorSection(_Record):
 
 
 # A new member: one record class above with ``type: Literal["..."]``, and its name in one of these.
-ESTIMATOR_TYPES = (PaperEstimatorSection,)
+ESTIMATOR_TYPES = (PaperEstimatorSection, RLSEstimatorSection, IVEstimatorSection, CompositeEstimatorSection,
+                   ConcurrentEstimatorSection, DREMEstimatorSection)
 SENSOR_TYPES = (IdentitySensorSection,)
 EstimatorSection = TaggedUnion(ESTIMATOR_TYPES)
 SensorSection = TaggedUnion(SENSOR_TYPES, default="identity")
@@ -427,6 +522,14 @@ class Scenario(_Record):
     def _problem(self) -> tuple[str, str] | None:
         """The first check that needs more than one field, as (dotted path, message)."""
         sim = self.simulation
+        chosen = self.controller.estimator
+        names = [e.name for e in self.estimators]
+        if chosen != "paper" and chosen not in names:
+            known = ", ".join(["paper", *names])
+            return ("controller.estimator", f"no estimator named {chosen!r}; known: {known} (paper: this section's law)")
+        if chosen != "paper" and self.controller.variant != "adaptive":
+            return ("controller.estimator", f"the {self.controller.variant} baseline freezes the paper's law; "
+                                            "it takes estimator: paper")
         steps = sim.timestep_s * self.steps_per_control
         if self.steps_per_control < 1 or abs(steps - self.control_dt_s) > 1e-9 * self.control_dt_s:
             return ("simulation.control_rate_hz",

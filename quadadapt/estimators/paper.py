@@ -28,6 +28,7 @@ import numpy as np
 
 from quadadapt.control.xp import FLOAT
 from quadadapt.estimators.base import Estimator, RateSignals, Vec3
+from quadadapt.estimators.robust import dead_zone_gate, e_modification, project_inertia, sigma_modification
 
 LAWS = ("corrected", "printed")
 
@@ -49,10 +50,19 @@ class PaperLawParams:
     inertia_max_kg_m2: Vec3 = (1.0, 1.0, 1.0)
     w1_bound: Any = 1.0
     pause_on_saturation: bool = True
+    # Robust modifications (off by default: the paper's law as printed, corrected):
+    sigma_1_s: float = 0.0  # σ-modification: leakage towards the starting estimates, 1/s
+    e_mod_gain: float = 0.0  # e-modification: leakage scaled by |e| (s/rad)
+    dead_zone_rad_s: float = 0.0  # no adaptation while |e| is inside this band
+    consistent_projection: bool = False  # project Ŵ2 onto physically consistent inertia (triangle inequalities)
 
     def __post_init__(self) -> None:
         if self.law not in LAWS:
             raise ValueError(f"law: must be one of {LAWS}, got {self.law!r}")
+
+    @property
+    def robust(self) -> bool:
+        return bool(self.sigma_1_s or self.e_mod_gain or self.dead_zone_rad_s)
 
 
 def paper_rates(params: PaperLawParams, e: Vec3, f: Vec3, alpha_e: Vec3, w1_hat: Vec3, nu_d: Vec3,
@@ -78,6 +88,7 @@ class PaperLaw(Estimator):
 
     def reset(self, w1_0: Vec3, inertia_0_kg_m2: Vec3) -> None:
         self._w1, self._w2 = tuple(w1_0), tuple(inertia_0_kg_m2)
+        self._w1_star, self._w2_star = self._w1, self._w2  # where σ/e-modification leak towards
 
     @property
     def w1(self) -> Vec3:
@@ -100,6 +111,8 @@ class PaperLaw(Estimator):
         f = (q * r, p * r, p * q)
         w1, w2 = self._w1, self._w2
         dw1, dw2 = paper_rates(prm, sig.e_rad_s, f, sig.alpha_e, w1, sig.nu_d_rad_s, sig.nu_d_dot_rad_s2)
+        if prm.robust:
+            dw1, dw2 = self._robust_rates(sig.e_rad_s, w1, w2, dw1, dw2)
         # Floats only get here when adapting; arrays gate each flight by its own flag.
         k = dt_s if xp is FLOAT else adapting * dt_s
         new_w2 = tuple(w2[i] + k * dw2[i] for i in range(3))
@@ -108,7 +121,29 @@ class PaperLaw(Estimator):
             b, lo, hi = prm.w1_bound, prm.inertia_min_kg_m2, prm.inertia_max_kg_m2
             new_w1 = tuple(xp.clip(x, -b, b) for x in new_w1)
             new_w2 = tuple(xp.clip(new_w2[i], lo[i], hi[i]) for i in range(3))
+            if prm.consistent_projection:
+                new_w2 = project_inertia(*new_w2, lower_kg_m2=lo, upper_kg_m2=hi)
         self._w1, self._w2 = new_w1, new_w2
+
+    def _robust_rates(self, e: Vec3, w1: Vec3, w2: Vec3, dw1: Vec3, dw2: Vec3) -> tuple[Vec3, Vec3]:
+        """σ-modification, e-modification and the dead-zone (Ioannou & Sun 1996, §8.4) on the
+        rates of (26); see :mod:`quadadapt.estimators.robust`."""
+        prm = self.params
+        e_norm = self.xp.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        new = []
+        for rates, theta, star in ((dw1, w1, self._w1_star), (dw2, w2, self._w2_star)):
+            out = []
+            for i in range(3):
+                r = rates[i]
+                if prm.sigma_1_s:
+                    r = sigma_modification(r, theta[i], star[i], prm.sigma_1_s)
+                if prm.e_mod_gain:
+                    r = e_modification(r, theta[i], star[i], e_norm, prm.e_mod_gain)
+                if prm.dead_zone_rad_s:
+                    r = r * dead_zone_gate(e_norm, prm.dead_zone_rad_s)
+                out.append(r)
+            new.append(tuple(out))
+        return new[0], new[1]
 
     # ------------------------------------------------------------------ logging
     LOG_COLUMNS = {"lyapunov_v": 1}

@@ -162,7 +162,8 @@ def write_recording(result: FlightResult, path: str | Path, application_id: str 
         _series(rec, f"plots/rotor_thrust/rotor{i + 1}", times, log["rotor_thrust_n"][:, i], f"rotor {i + 1} (N)")
     if result.vehicle.max_thrust_n is not None:
         _constant(rec, "plots/rotor_thrust/limit", times, result.vehicle.max_thrust_n, n, "f_max")
-    _series(rec, "plots/lyapunov/V", times, log["lyapunov_v"], "V (28)")
+    if "lyapunov_v" in log:  # the paper's law in the control role logs its Lyapunov function
+        _series(rec, "plots/lyapunov/V", times, log["lyapunov_v"], "V (28)")
     if n > 2:
         t_ex, std_pct, _ = excitation_over_time(log, model, truth.com_m, np.array(scenario.vehicle.nominal.inertia_kg_m2))
         ex_times = rr.TimeColumn(TIMELINE, duration=t_ex)

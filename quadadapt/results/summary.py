@@ -43,6 +43,54 @@ def evaluate_expectations(scenario: Scenario, metrics: dict[str, Any], diverged:
     return out
 
 
+def _estimator_expectations(scenario: Scenario, estimators: dict[str, Any], diverged: bool) -> list[dict[str, Any]]:
+    """Each estimator's own ``expect_error_pct`` bound, axis by axis, on |final error|."""
+    out = []
+    for section in scenario.estimators:
+        bound = section.expect_error_pct
+        if bound is None or section.name not in estimators:
+            continue
+        errors = estimators[section.name]["error_pct"]
+        for kind, limits in (("max", bound.max), ("min", bound.min)):
+            if limits is None:
+                continue
+            for i, axis in enumerate(PER_AXIS["inertia_error_pct"]):
+                v, lim = abs(errors[i]), limits[i]
+                ok = (v <= lim if kind == "max" else v >= lim) and math.isfinite(v) and not diverged
+                out.append({"name": f"|estimators.{section.name}.error_pct[{axis}]| {'<=' if kind == 'max' else '>='} {lim:g}",
+                            "value": v, "limit": lim, "passed": bool(ok)})
+    return out
+
+
+def estimator_summaries(result: FlightResult, true_diag: np.ndarray) -> dict[str, Any]:
+    """Per estimator (control role and shadows): final estimate, error, time to stay within 2 %,
+    and, where the method gives one, its 95 % interval and whether that holds the truth."""
+    out: dict[str, Any] = {}
+    t = result.log["t_s"]
+    for name, e in result.estimators.items():
+        final = np.asarray(e["inertia_kg_m2"], dtype=float)
+        error = (final - true_diag) / true_diag * 100.0
+        column = result.log.get(e["log_column"])
+        within = None
+        if column is not None and len(t):
+            series = (column - true_diag) / true_diag * 100.0
+            within = [analysis.time_inside_band(t, series[:, i], 2) for i in range(3)]
+        ci = e.get("ci95_kg_m2")
+        entry = {
+            "role": e["role"],
+            "final_kg_m2": _list(final),
+            "error_pct": _list(error),
+            "time_within_2pct_s": within,
+            "ci95_kg_m2": None if ci is None else _list(ci),
+            "covers_truth": None if ci is None else [bool(abs(f - tr) <= c) for f, tr, c in zip(final, true_diag, ci)],
+        }
+        for key in ("products_kg_m2", "torque_bias_nm"):
+            if e.get(key) is not None:
+                entry[key] = _list(e[key])
+        out[name] = entry
+    return out
+
+
 def build_summary(result: FlightResult) -> dict[str, Any]:
     scenario = result.scenario
     truth = result.vehicle.truth
@@ -75,11 +123,13 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
             warnings.append(f"I{axis} estimate did not converge: final error {error_pct[i]:+.3g} %, not inside ±2 % at the end")
     if diverged:
         warnings.append(f"diverged at t = {result.diverged_at_s:.3f} s: {result.diverged_reason}")
+    estimators = estimator_summaries(result, true_diag)
     if offline.unavailable_reason:
         warnings.append(f"no offline fit: {offline.unavailable_reason}")
     if result.interrupted:
         warnings.append(f"interrupted at t = {result.sim_time_s:.3f} s ({result.interrupted}): the flight is incomplete")
     expectations = evaluate_expectations(scenario, metrics, diverged)
+    expectations += _estimator_expectations(scenario, estimators, diverged)
     passed = all(e["passed"] for e in expectations) and not result.interrupted
     status = "interrupted" if result.interrupted else "diverged" if diverged else ("ok" if passed else "expectations-failed")
     return strict_json({
@@ -133,6 +183,10 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         "max_rotor_thrust_n": metrics["max_rotor_thrust_n"],
         "rotor_thrust_limit_n": result.vehicle.max_thrust_n,
         "saturated_fraction": metrics["saturated_fraction"],
+        "products_true_kg_m2": [float(truth.inertia_kg_m2[0, 1]), float(truth.inertia_kg_m2[0, 2]),
+                                float(truth.inertia_kg_m2[1, 2])],
+        "control_estimator": scenario.controller.estimator,
+        "estimators": estimators,
         "warnings": warnings,
         "expectations": expectations,
     })

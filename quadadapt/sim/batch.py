@@ -29,7 +29,7 @@ from quadadapt.control.xp import ARRAY
 from quadadapt.errors import ScenarioError
 from quadadapt.plant.vehicle import BODY, GroundTruth, Vehicle
 from quadadapt.scenario import Scenario, to_plain
-from quadadapt.sim.flight import FlightResult
+from quadadapt.sim.flight import FlightResult, estimator_answers
 from quadadapt.sim.loop import ControlLoop
 from quadadapt.sim.monitor import divergence_reason, suspects
 from quadadapt.sim.recorder import Recorder
@@ -113,7 +113,7 @@ class BatchFlight:
             self.vehicles.append(Vehicle(v.spec, m, v.nominal, v.rotors, GroundTruth.from_model(m), v.rotor_ids, v.max_thrust_n))
 
         self.law = build.control_law(scenarios, ARRAY)
-        self.estimator = build.control_estimator(scenarios, [v.truth for v in self.vehicles], ARRAY)
+        self.estimator, self.shadows = build.estimators(scenarios, [v.truth for v in self.vehicles], ARRAY)
         self._w1_0 = np.array(np.broadcast_arrays(*self.estimator.w1, np.zeros(n))[:3]).T.copy()
         self._w2_0 = np.array(np.broadcast_arrays(*self.estimator.inertia_kg_m2, np.zeros(n))[:3]).T.copy()
         trajectories = [s.trajectory_fn() for s in scenarios]
@@ -121,9 +121,9 @@ class BatchFlight:
         self._traj_index = np.array([self._unique.index(t) for t in trajectories])
         self.n_updates = int(round(base.simulation.duration_s / base.control_dt_s))
         self.recorder = Recorder(n, base.controls_per_log, self.law.mixer, np.array([v.truth.w1 for v in self.vehicles]),
-                                 np.array([v.truth.diag_kg_m2 for v in self.vehicles]), self.estimator,
+                                 np.array([v.truth.diag_kg_m2 for v in self.vehicles]), self.estimator, self.shadows,
                                  columns=None if full_log else SUMMARY_COLUMNS, scalar=False)
-        self.loop = ControlLoop(self.law, self.estimator, [], self.recorder)
+        self.loop = ControlLoop(self.law, self.estimator, self.shadows, self.recorder)
         self._set_initial_states()
 
     def _set_initial_states(self) -> None:
@@ -228,5 +228,6 @@ class BatchFlight:
                 w1_final=w1_f[i].copy(), w2_final_kg_m2=w2_f[i].copy(),
                 diverged_reason=reasons[i], diverged_at_s=None if math.isnan(at[i]) else float(at[i]),
                 stats=self.recorder.stats(i, final_error),
+                estimators=estimator_answers(self.estimator, self.shadows, i),
             ))
         return results

@@ -64,6 +64,26 @@ class FlightResult:
     diverged_at_s: float | None = None
     stats: dict[str, float] = field(default_factory=dict)
     interrupted: str | None = None  # what stopped an incomplete flight (SIGINT, SIGTERM)
+    # Every estimator's final answers, by name: role ("control"/"shadow"), log column,
+    # inertia_kg_m2 (3,), and where the method has them ci95_kg_m2, products_kg_m2, torque_bias_nm.
+    estimators: dict[str, dict] = field(default_factory=dict)
+
+
+def estimator_answers(control, shadows, j: int = 0) -> dict[str, dict]:
+    """The final answers of every estimator of flight ``j`` (see FlightResult.estimators)."""
+    from quadadapt.estimators.base import as_rows
+    from quadadapt.sim.recorder import shadow_column
+
+    out = {}
+    for est, role in [(control, "control"), *((s, "shadow") for s in shadows)]:
+        entry = {"role": role, "log_column": "w2_hat_kg_m2" if role == "control" else shadow_column(est.name),
+                 "inertia_kg_m2": as_rows(est.inertia_kg_m2)[j].copy()}
+        for key, method in (("ci95_kg_m2", est.ci95_kg_m2), ("products_kg_m2", est.products_kg_m2),
+                            ("torque_bias_nm", est.torque_bias_nm)):
+            value = method()
+            entry[key] = None if value is None else as_rows(value)[j].copy()
+        out[est.name] = entry
+    return out
 
 
 class Interrupted(Exception):
@@ -89,11 +109,12 @@ class Flight:
         self.n_updates = int(round(scenario.simulation.duration_s / self.dt_s))
         truth = self.vehicle.truth
         self.law = build.control_law([scenario], FLOAT)
-        self.estimator = build.control_estimator([scenario], [truth], FLOAT)
+        self.estimator, self.shadows = build.estimators([scenario], [truth], FLOAT)
         self._w1_0, self._w2_0 = np.array(self.estimator.w1), np.array(self.estimator.inertia_kg_m2)
-        recorder = Recorder(1, scenario.controls_per_log, self.law.mixer, truth.w1, truth.diag_kg_m2, self.estimator)
+        recorder = Recorder(1, scenario.controls_per_log, self.law.mixer, truth.w1, truth.diag_kg_m2, self.estimator,
+                            self.shadows)
         self.recorder = recorder
-        self.loop = ControlLoop(self.law, self.estimator, [], recorder)
+        self.loop = ControlLoop(self.law, self.estimator, self.shadows, recorder)
         self._ref_t, self._ref = math.nan, None
         self._update_index = 0
         self._armed = False
@@ -202,6 +223,7 @@ class Flight:
             diverged_at_s=at,
             stats=self.recorder.stats(0, final_error),
             interrupted=interrupted,
+            estimators=estimator_answers(self.estimator, self.shadows),
         )
 
 
