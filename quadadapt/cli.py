@@ -1,4 +1,4 @@
-"""Command line: ``quadadapt run | validate | compare | figures``.
+"""Command line: ``quadadapt run | scenarios | validate | compare | figures | view | replay | video | export | bench | sweep``.
 
 Exit codes: 0 the scenario's expectations hold (or every file is valid), 1 they do not,
 2 bad input (one line on stderr, no traceback).
@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -36,15 +34,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"flying {scenario.name}: {scenario.simulation.duration_s:g} s, {scenario.rotors.mode} rotors, "
           f"{scenario.simulation.integrator} at {scenario.simulation.timestep_s:g} s, control {scenario.simulation.control_rate_hz:g} Hz",
           flush=True)
-    duration = scenario.simulation.duration_s
-
-    def progress(t_s: float) -> None:
-        sys.stderr.write(f"\r  t = {t_s:6.1f} / {duration:g} s")
-        sys.stderr.flush()
-
-    summary = run_scenario(scenario, out, progress if sys.stderr.isatty() else None)
-    if sys.stderr.isatty():
-        sys.stderr.write("\r" + " " * 30 + "\r")
+    summary = _fly_with_progress(run_scenario, scenario, out, scenario.name)
     recording = str(out / RECORDING) if "recording" in summary["files"] else None
     print(format_table(summary, recording))
     print(f"run folder: {out}")
@@ -57,15 +47,37 @@ def _cmd_run(args: argparse.Namespace) -> int:
             if variant == scenario.controller.variant:
                 continue
             folder = out.with_name(f"{out.name}-{variant}")
-            base = run_scenario(scenario.with_variant(variant), folder)
+            base = _fly_with_progress(run_scenario, scenario.with_variant(variant), folder, f"baseline {variant}")
             print(f"baseline {variant}: position RMSE {base['position_rmse_m']:.4f} m, {base['status']} -> {folder}")
             folders.append(str(folder))
         print(render(compare(folders), "table"), end="")
     if recording and (args.spawn or args.serve):
-        viewer = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
-        command = [viewer, recording] if args.spawn else [viewer, "--serve-web", recording]
-        subprocess.Popen(command)
+        from quadadapt.results.view import open_viewer
+
+        # A spawned window stays open (the user closes it); a server stops with this command.
+        open_viewer([recording], serve=args.serve, keep_serving=args.spawn or args.keep_serving)
     return EXIT_OK if passed else EXIT_FAILED
+
+
+def _progress_bar(total: float, desc: str, unit: str = "s"):
+    """A tqdm bar with percentage and ETA on stderr; silent when stderr is not a terminal."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit=unit, unit_scale=False, leave=False, file=sys.stderr, disable=not sys.stderr.isatty(),
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:g} {unit} simulated [{elapsed}<{remaining}]")
+
+
+def _fly_with_progress(run_scenario, scenario, out, desc: str):
+    """Fly one scenario into ``out`` with a progress bar over simulated seconds."""
+    bar = _progress_bar(scenario.simulation.duration_s, desc)
+
+    def progress(t_s: float) -> None:
+        bar.update(max(0.0, min(t_s, bar.total) - bar.n))
+
+    try:
+        return run_scenario(scenario, out, progress if not bar.disable else None)
+    finally:
+        bar.close()
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
@@ -78,10 +90,89 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_figures(args: argparse.Namespace) -> int:
     from quadadapt.results.figures import make_figures
 
-    manifest = make_figures(args.run)
+    formats = [f for f in args.format.split(",") if f]
+    manifest = make_figures(args.run, formats, args.dpi, args.include_transient)
     for name, entry in manifest["figures"].items():
-        print(f"{Path(args.run) / 'figures' / entry['file']}")
+        print("  ".join(str(Path(args.run) / "figures" / f) for f in entry["files"]))
     return EXIT_OK
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from quadadapt.results.view import load_runs, open_viewer, view_files
+
+    runs = load_runs(args.runs)
+    out = Path(args.save) if args.save else Path(tempfile.mkdtemp(prefix="quadadapt-view-")) / "comparison.rrd"
+    files = view_files(args.runs, out, args.include_transient)
+    rows = [[r.label, r.summary["scenario"], r.summary["variant"], str(r.summary.get("seed", "")), r.summary["status"],
+             "full log" if r.log is not None else "summary only (final estimates as markers)"] for r in runs]
+    print(_table(["run", "scenario", "variant", "seed", "status", "shown"], rows))
+    print("recording: " + " ".join(files))
+    if args.save:
+        return EXIT_OK
+    return open_viewer(files, serve=args.serve, keep_serving=args.keep_serving, bind=args.bind, web_port=args.web_port, grpc_port=args.port)
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from quadadapt.results.replay import NoDisplay, replay
+
+    try:
+        replay(args.run, speed=args.speed, loop=args.loop)
+    except NoDisplay as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def _cmd_video(args: argparse.Namespace) -> int:
+    from quadadapt.results.replay import render_video
+
+    out = Path(args.out) if args.out else Path(args.run) / "flight.mp4"
+    bar = None
+
+    def progress(k: int, n: int) -> None:
+        nonlocal bar
+        if bar is None:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n, desc="rendering", unit="frame", leave=False, file=sys.stderr, disable=not sys.stderr.isatty())
+        bar.update(1)
+
+    try:
+        info = render_video(args.run, out, fps=args.fps, speed=args.speed, width=args.width, height=args.height,
+                            max_frames=args.frames, progress=progress)
+    finally:
+        if bar is not None:
+            bar.close()
+    print(f"{info['file']}: {info['frames']} frames at {info['fps']:g} fps, {info['width']}x{info['height']}, "
+          f"{info['flight_s']:.2f} s of flight at {info['speed']:g}x")
+    return EXIT_OK
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from quadadapt.results.export import export_log
+
+    print(export_log(args.run, args.format, args.out))
+    return EXIT_OK
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    return "\n".join([fmt.format(*header)] + [fmt.format(*r) for r in rows])
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    def v(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    return f"quadadapt {v('quadadapt')} (mujoco {v('mujoco')}, rerun-sdk {v('rerun-sdk')}, Python {sys.version.split()[0]})"
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -117,7 +208,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             client.close()
             if cluster is not None:
                 cluster.close()
-    print(f"{info['flights']} flights in {info['wall_time_s']:.1f} s wall; statuses {info['statuses']}")
+    print(f"{info['flights']} flights in {info['wall_time_s']:.1f} s wall")
+    print(_table(["status", "flights"], [[k, str(v)] for k, v in info["statuses"].items()]))
     print(f"throughput {info['sim_steps_per_s'] / 1e6:.3f} M sim-steps/s; engine batch alone "
           f"{info['engine_sim_steps_per_s'] / 1e6:.3f} M sim-steps/s ({info['engine_sim_steps_per_s_one_call_per_control_period'] / 1e6:.3f} "
           f"stepped one control period per call); fraction {100 * info['fraction_of_engine_throughput']:.0f} %, "
@@ -169,24 +261,59 @@ def _cmd_scenarios(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="quadadapt", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser = _Parser(prog="quadadapt", description="A MuJoCo testbed for adaptive quadrotor control with online inertia identification.",
+                     epilog="Exit status: 0 expectations hold, 1 they do not, 2 bad input.")
+    parser.add_argument("--version", action="version", version=_version(), help="print the versions of quadadapt, mujoco and rerun-sdk, and exit")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     run = sub.add_parser("run", help="fly a scenario and write a run folder")
     run.add_argument("scenario", help="scenario YAML file, or the name of a shipped scenario (see: quadadapt scenarios)")
     run.add_argument("--out", help="run folder (default: runs/<scenario name>)")
     viewer = run.add_mutually_exclusive_group()
     viewer.add_argument("--spawn", action="store_true", help="open the recording in a Rerun viewer afterwards")
-    viewer.add_argument("--serve", action="store_true", help="serve the recording to a web viewer afterwards")
+    viewer.add_argument("--serve", action="store_true", help="serve the recording to a web viewer on 127.0.0.1 afterwards, until Ctrl-C")
+    run.add_argument("--keep-serving", action="store_true", help="with --serve: leave the server running when the command ends")
     run.add_argument("--baselines", action="store_true",
                      help="also fly the fixed-nominal and fixed-true baselines into OUT-fixed-nominal and OUT-fixed-true, and compare")
     run.set_defaults(func=_cmd_run)
     cmp = sub.add_parser("compare", help="estimated against true inertia across run folders")
-    cmp.add_argument("runs", nargs="+", metavar="RUN_DIR")
-    cmp.add_argument("--format", choices=("table", "markdown", "json"), default="table")
+    cmp.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders (or sweep flight folders), in the order to list them")
+    cmp.add_argument("--format", choices=("table", "markdown", "json"), default="table", help="output form (default: table)")
     cmp.set_defaults(func=_cmd_compare)
-    figures = sub.add_parser("figures", help="PNG figures (the paper's Figs. 1-8 and the inertia) from a run folder")
-    figures.add_argument("run", metavar="RUN_DIR")
+    figures = sub.add_parser("figures", help="figures (the paper's Figs. 1-8 and the inertia) from a run folder, as PNG, PDF or SVG")
+    figures.add_argument("run", metavar="RUN_DIR", help="run folder with a flight.npz")
+    figures.add_argument("--format", default="png", help="comma-separated formats among png, pdf, svg (default: png)")
+    figures.add_argument("--dpi", type=int, default=200, help="resolution of PNG output in dots per inch (default: 200)")
+    figures.add_argument("--include-transient", action="store_true", help="let the y ranges include the first 0.5 s (left out by default)")
     figures.set_defaults(func=_cmd_figures)
+    view = sub.add_parser("view", help="open one run's recording, or several runs compared in one Rerun viewer")
+    view.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders; sweep flight folders (summary only) are shown by their final estimates")
+    view.add_argument("--serve", action="store_true", help="serve a web viewer instead of opening the native one")
+    view.add_argument("--keep-serving", action="store_true", help="leave the viewer or server running when this command ends (default: stop it)")
+    view.add_argument("--bind", default="127.0.0.1", help="address the viewer's servers bind to (default: 127.0.0.1, this machine only)")
+    view.add_argument("--port", type=int, default=9876, help="gRPC port of the viewer (default: 9876)")
+    view.add_argument("--web-port", type=int, default=9090, help="HTTP port of the web viewer with --serve (default: 9090)")
+    view.add_argument("--include-transient", action="store_true", help="let the plots' y ranges include the first 0.5 s")
+    view.add_argument("--save", metavar="FILE", help="write the comparison recording (.rrd) to FILE and open nothing")
+    view.set_defaults(func=_cmd_view)
+    replay = sub.add_parser("replay", help="replay a run in MuJoCo's passive viewer (needs a display)")
+    replay.add_argument("run", metavar="RUN_DIR", help="run folder with model.xml and flight.npz")
+    replay.add_argument("--speed", type=float, default=1.0, help="flight seconds per wall second: 1 real time, 0.25 four times slower (default: 1)")
+    replay.add_argument("--loop", action="store_true", help="start again at the end until the viewer is closed")
+    replay.set_defaults(func=_cmd_replay)
+    video = sub.add_parser("video", help="render a run to a video through MuJoCo's offscreen renderer (headless)")
+    video.add_argument("run", metavar="RUN_DIR", help="run folder with model.xml and flight.npz")
+    video.add_argument("--out", help="video file, .mp4 or .gif (default: RUN_DIR/flight.mp4)")
+    video.add_argument("--fps", type=float, default=30.0, help="frames per second of video (default: 30)")
+    video.add_argument("--speed", type=float, default=1.0, help="flight seconds per video second (default: 1, real time)")
+    video.add_argument("--width", type=int, default=640, help="frame width in pixels (default: 640)")
+    video.add_argument("--height", type=int, default=480, help="frame height in pixels (default: 480)")
+    video.add_argument("--frames", type=int, help="stop after this many frames (default: the whole flight)")
+    video.set_defaults(func=_cmd_video)
+    export = sub.add_parser("export", help="the flight log as a CSV or Parquet table")
+    export.add_argument("run", metavar="RUN_DIR", help="run folder with a flight.npz")
+    export.add_argument("--format", choices=("csv", "parquet"), default="csv", help="table format (parquet needs pyarrow; default: csv)")
+    export.add_argument("--out", help="output file (default: RUN_DIR/flight.csv or flight.parquet)")
+    export.set_defaults(func=_cmd_export)
     bench = sub.add_parser("bench", help="closed-loop cost against plain MuJoCo stepping")
     bench.add_argument("scenarios", nargs="*", help="scenario files (default: every shipped scenario)")
     bench.add_argument("--duration", type=float, help="fly each for this many seconds instead of its own duration")
@@ -204,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
     scenarios = sub.add_parser("scenarios", help="list the shipped scenarios, one line each")
     scenarios.set_defaults(func=_cmd_scenarios)
     validate = sub.add_parser("validate", help="check scenario files without flying them")
-    validate.add_argument("scenarios", nargs="+")
+    validate.add_argument("scenarios", nargs="+", metavar="FILE", help="scenario or sweep files, or names of shipped scenarios")
     validate.set_defaults(func=_cmd_validate)
     return parser
 

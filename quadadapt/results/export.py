@@ -1,0 +1,78 @@
+"""``quadadapt export RUN --format csv|parquet``: the flight log as a table.
+
+One row per logged sample, one column per scalar: a (samples, 3) column ``pos_m`` becomes
+``pos_m_x``, ``pos_m_y``, ``pos_m_z`` (quaternions ``_w _x _y _z``, rotor columns ``_1`` … ``_4``,
+the achieved wrench ``_thrust _tau_p _tau_q _tau_r``). CSV needs nothing more; Parquet needs
+pyarrow (the ``parquet`` extra).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from quadadapt.errors import QuadadaptError
+from quadadapt.results.run_folder import LOG, load_log
+
+SUFFIXES = {
+    "quat_wxyz": ("w", "x", "y", "z"),
+    "wrench_achieved": ("thrust", "tau_p", "tau_q", "tau_r"),
+    "rotor_thrust_n": ("1", "2", "3", "4"),
+    "thrust_cmd_n": ("1", "2", "3", "4"),
+    "nu_rad_s": ("p", "q", "r"),
+    "nu_d_rad_s": ("p", "q", "r"),
+    "nu_d_dot_rad_s2": ("p", "q", "r"),
+    "e_rad_s": ("p", "q", "r"),
+    "tau_cmd_nm": ("p", "q", "r"),
+    "euler_rad": ("phi", "theta", "psi"),
+    "eta_d_rad": ("phi", "theta", "psi"),
+    "eta_d_filtered_rad": ("phi", "theta", "psi"),
+    "w2_hat_kg_m2": ("Ix", "Iy", "Iz"),
+}
+
+
+def flat_columns(log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The log as named one-dimensional columns, ``t_s`` first."""
+    out: dict[str, np.ndarray] = {}
+    for key in ["t_s"] + [k for k in log if k != "t_s"]:
+        v = np.asarray(log[key])
+        if v.ndim == 1:
+            out[key] = v
+            continue
+        v = v.reshape(len(v), -1)
+        names = SUFFIXES.get(key, ("x", "y", "z") if v.shape[1] == 3 else tuple(str(i + 1) for i in range(v.shape[1])))
+        if len(names) != v.shape[1]:
+            names = tuple(str(i + 1) for i in range(v.shape[1]))
+        for i, n in enumerate(names):
+            out[f"{key}_{n}"] = v[:, i]
+    return out
+
+
+def export_log(run_dir: str | Path, fmt: str = "csv", out: str | Path | None = None) -> Path:
+    """Write the run's log as ``flight.csv`` or ``flight.parquet`` (in the run folder unless
+    ``out`` is given); returns the path."""
+    run = Path(run_dir)
+    if not (run / LOG).is_file():
+        raise QuadadaptError(f"{run}: no {LOG} to export (a sweep flight keeps only its summary; its row is in results.csv)")
+    if fmt not in ("csv", "parquet"):
+        raise QuadadaptError(f"export: unknown format {fmt!r} (csv or parquet)")
+    columns = flat_columns(load_log(run))
+    path = Path(out) if out else run / f"flight.{fmt}"
+    if fmt == "parquet":
+        try:
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+        except ImportError:
+            raise QuadadaptError("export: parquet needs pyarrow; pip install -e '.[parquet]' (or use --format csv)") from None
+        pq.write_table(pa.table({k: pa.array(v) for k, v in columns.items()}), path)
+        return path
+    names = list(columns)
+    data = np.column_stack([columns[n].astype(float) for n in names])
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(names)
+        for row in data:
+            writer.writerow([repr(float(x)) for x in row])
+    return path

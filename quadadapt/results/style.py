@@ -1,0 +1,89 @@
+"""One plotting style for the recording, the comparison view and the figures.
+
+- One hue per axis, everywhere: x, p, φ, τp, Ix, Ŵ1_x share :data:`AXIS_RGB[0]`; y, q, θ, Iy the
+  second; z, r, ψ, Iz the third. Rotors 1–4 have four hues of their own.
+- A reference (true value, desired value, limit) is the same hue, lighter (Rerun cannot dash a
+  line) or dashed (matplotlib), thinner, and drawn on top of the flown or estimated line.
+- Every series name carries its unit.
+- Y ranges show the steady part: the first :data:`TRANSIENT_S` seconds are left out of the range
+  by default (the data is still drawn; on request the range includes them).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TRANSIENT_S = 0.5
+
+# Tableau-like hues, colour-blind safe enough and distinct on dark and light backgrounds.
+AXIS_RGB = ((228, 26, 28), (77, 175, 74), (55, 126, 184))  # x/p/φ/Ix: red, y/q/θ/Iy: green, z/r/ψ/Iz: blue
+ROTOR_RGB = ((152, 78, 163), (255, 127, 0), (166, 86, 40), (247, 129, 191))
+NEUTRAL_RGB = (150, 150, 150)
+FLOWN_RGB = (255, 90, 60)
+DESIRED_RGB = (80, 160, 255)
+SETPOINT_RGB = (40, 220, 255)
+THRUST_RGB = (255, 200, 0)
+# Runs of a comparison: one hue per run, reused cyclically.
+RUN_RGB = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+           (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+
+
+def lighter(rgb: tuple[int, int, int], amount: float = 0.5) -> tuple[int, int, int]:
+    """The same hue mixed toward white by ``amount`` (0: unchanged, 1: white)."""
+    return tuple(int(round(c + (255 - c) * amount)) for c in rgb)  # type: ignore[return-value]
+
+
+def mpl(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
+    """An RGB triple as matplotlib wants it (0–1)."""
+    return tuple(c / 255.0 for c in rgb)  # type: ignore[return-value]
+
+
+def steady_range(t: np.ndarray, series: list[np.ndarray], include_transient: bool = False,
+                 transient_s: float = TRANSIENT_S, pad: float = 0.08, min_span: float = 0.0) -> tuple[float, float] | None:
+    """A y range that holds every series after the transient (all of it on request), padded by
+    ``pad`` of the span on each side; None when there is nothing finite to range over."""
+    t = np.asarray(t, dtype=float)
+    keep = np.ones(len(t), bool) if include_transient or len(t) == 0 or t[-1] - t[0] <= 2 * transient_s else t >= t[0] + transient_s
+    values = [np.asarray(s, dtype=float)[keep[: len(s)]] if np.ndim(s) and len(s) == len(t) else np.atleast_1d(np.asarray(s, dtype=float))
+              for s in series]
+    values = [v[np.isfinite(v)] for v in values]
+    values = [v for v in values if v.size]
+    if not values:
+        return None
+    lo, hi = min(float(v.min()) for v in values), max(float(v.max()) for v in values)
+    span = max(hi - lo, min_span, 1e-12 * max(1.0, abs(hi)))
+    mid = 0.5 * (lo + hi)
+    lo, hi = min(lo, mid - span / 2), max(hi, mid + span / 2)
+    return lo - pad * span, hi + pad * span
+
+
+def legend_headroom(n_series: int) -> float:
+    """Extra room above the data, as a fraction of its span, that keeps a top legend of
+    ``n_series`` rows clear of the data (about 5 % of a plot's height per row)."""
+    h = min(0.45, 0.045 * n_series + 0.05)
+    return h / (1.0 - h) * 1.16
+
+
+def legend_corner(t: np.ndarray, series: list[np.ndarray], y_range: tuple[float, float] | None) -> str:
+    """Where a legend covers the least data: "RightTop", "RightBottom", "LeftTop" or
+    "LeftBottom" (Rerun's Corner2D names); the corner whose quarter of the plot holds the fewest
+    samples."""
+    t = np.asarray(t, dtype=float)
+    if y_range is None or len(t) < 2:
+        return "RightTop"
+    lo, hi = y_range
+    mid_y, mid_t = 0.5 * (lo + hi), 0.5 * (t[0] + t[-1])
+    counts = {"RightTop": 0, "RightBottom": 0, "LeftTop": 0, "LeftBottom": 0}
+    for s in series:
+        s = np.asarray(s, dtype=float)
+        if s.ndim == 0 or len(s) != len(t):
+            continue
+        right, top = t >= mid_t, s >= mid_y
+        # Only the outer third of the height counts as under a legend box.
+        upper, lower = s >= hi - (hi - lo) / 3, s <= lo + (hi - lo) / 3
+        counts["RightTop"] += int(np.sum(right & upper & top))
+        counts["RightBottom"] += int(np.sum(right & lower & ~top))
+        counts["LeftTop"] += int(np.sum(~right & upper & top))
+        counts["LeftBottom"] += int(np.sum(~right & lower & ~top))
+    order = ("RightTop", "RightBottom", "LeftBottom", "LeftTop")  # prefer the right side on ties
+    return min(order, key=lambda k: (counts[k], order.index(k)))

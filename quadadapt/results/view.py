@@ -1,0 +1,276 @@
+"""``quadadapt view RUN...``: one run's recording, or several runs compared in one viewer.
+
+A comparison is a recording of its own (application :data:`recording.COMPARISON_APPLICATION_ID`,
+its own layout, so that a viewer holding a run's layout does not apply it to a comparison; an id
+derived from the runs' ids, a name listing them), built from each run folder's ``summary.json``
+and, where the folder has one, ``flight.npz``: each estimate of each run on the same plot, the
+series named by run, one hue per run (its true value the same hue, lighter). A sweep flight
+folder (``summary.json`` and ``scenario.yaml``, no log) contributes its final estimate as one
+marker at the end of its flight and its true value as a line; the *Runs* document says which
+runs are shown in full and which by their summary only.
+
+Viewers: the native viewer, or ``--serve`` a web viewer; either is bound to 127.0.0.1 unless
+another address is asked for, and stops when the command does (Ctrl-C) unless
+``--keep-serving``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadadapt.errors import QuadadaptError
+from quadadapt.results import style
+from quadadapt.results.run_folder import LOG, RECORDING, SCENARIO, SUMMARY, load_log
+
+INERTIA = ("Ix", "Iy", "Iz")
+AXES = ("x", "y", "z")
+
+
+@dataclass
+class Run:
+    folder: Path
+    label: str
+    slug: str
+    summary: dict[str, Any]
+    log: dict[str, np.ndarray] | None
+    recording_id: str
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.summary.get("sim_time_s") or 0.0)
+
+
+def load_runs(run_dirs: list[str | Path]) -> list[Run]:
+    """Run folders with unique labels (the folder name, or parent/name where names repeat)."""
+    from quadadapt.results.recording import recording_id
+
+    if not run_dirs:
+        raise QuadadaptError("view: give at least one run folder")
+    folders = [Path(d) for d in run_dirs]
+    for f in folders:
+        if not (f / SUMMARY).is_file():
+            raise QuadadaptError(f"{f}: not a run folder (no {SUMMARY})")
+    names = [f.name for f in folders]
+    labels = [f"{f.parent.name}/{f.name}" if names.count(f.name) > 1 else f.name for f in folders]
+    for i, label in enumerate(labels):
+        if labels.count(label) > 1:
+            labels[i] = f"{label}#{i + 1}"
+    runs = []
+    for f, label in zip(folders, labels):
+        summary = json.loads((f / SUMMARY).read_text())
+        scenario_text = (f / SCENARIO).read_text() if (f / SCENARIO).is_file() else json.dumps(summary, sort_keys=True)
+        log = load_log(f) if (f / LOG).is_file() else None
+        slug = re.sub(r"[^A-Za-z0-9_-]+", "_", label).strip("_") or "run"
+        runs.append(Run(f, label, slug, summary, log, recording_id(f, scenario_text)))
+    return runs
+
+
+def _union(ranges: list[tuple[float, float] | None]) -> tuple[float, float] | None:
+    ranges = [r for r in ranges if r is not None]
+    return (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
+
+
+def write_comparison(run_dirs: list[str | Path], path: str | Path, include_transient: bool = False) -> Path:
+    """Write the comparison recording of several run folders to ``path`` (``.rrd``)."""
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    from quadadapt.results.recording import COMPARISON_APPLICATION_ID, TIMELINE, log_ground, path_bounds
+
+    runs = load_runs(run_dirs)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    comparison_id = str(uuid.uuid5(uuid.NAMESPACE_URL, "quadadapt-compare:" + ",".join(r.recording_id for r in runs)))
+    rec = rr.RecordingStream(COMPARISON_APPLICATION_ID, recording_id=comparison_id)
+
+    # plot origin -> list of (t, values) for the y range; title per origin
+    plots: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    titles: dict[str, str] = {}
+    pending: list[tuple[str, Any]] = []  # (entity, style) logged after the blueprint
+
+    def line(origin: str, entity: str, t: np.ndarray, v: np.ndarray, name: str, rgb, reference: bool = False) -> None:
+        color = style.lighter(rgb, 0.55) if reference else rgb
+        pending.append((entity, rr.SeriesLines(names=name, widths=1.0 if reference else 2.0, colors=[color])))
+        pending.append((entity, (t, np.asarray(v, dtype=float))))
+        plots.setdefault(origin, []).append((t, np.asarray(v, dtype=float)))
+
+    def point(origin: str, entity: str, t_s: float, value: float, name: str, rgb) -> None:
+        pending.append((entity, rr.SeriesPoints(names=name, colors=[rgb], markers="circle", marker_sizes=6.0)))
+        pending.append((entity, (np.array([t_s]), np.array([value], dtype=float))))
+        plots.setdefault(origin, []).append((np.array([t_s]), np.array([value], dtype=float)))
+
+    for k, run in enumerate(runs):
+        rgb = style.RUN_RGB[k % len(style.RUN_RGB)]
+        s, log = run.summary, run.log
+        true_i, true_w1 = np.array(s["inertia_true_kg_m2"]), np.array(s["w1_true"])
+        t_end = run.duration_s
+        for i, ix in enumerate(INERTIA):
+            origin = f"compare/inertia/{ix}"
+            titles[origin] = f"{ix}: each run's estimate and true value (kg·m²)"
+            if log is not None:
+                line(origin, f"{origin}/{run.slug}/estimate", log["t_s"], log["w2_hat_kg_m2"][:, i], f"{run.label}: {ix} estimate (kg·m²)", rgb)
+                line(origin, f"{origin}/{run.slug}/true", log["t_s"], np.full(len(log["t_s"]), true_i[i]), f"{run.label}: {ix} true (kg·m²)", rgb, True)
+            else:
+                point(origin, f"{origin}/{run.slug}/final", t_end, s["inertia_final_estimate_kg_m2"][i], f"{run.label}: {ix} final estimate, summary only (kg·m²)", rgb)
+                line(origin, f"{origin}/{run.slug}/true", np.array([0.0, t_end]), np.full(2, true_i[i]), f"{run.label}: {ix} true (kg·m²)", rgb, True)
+        for i, a in enumerate(AXES):
+            origin = f"compare/w1/{a}"
+            titles[origin] = f"Ŵ1_{a}: each run's estimate and true value (1)"
+            if log is not None:
+                line(origin, f"{origin}/{run.slug}/estimate", log["t_s"], log["w1_hat"][:, i], f"{run.label}: Ŵ1_{a} estimate (1)", rgb)
+                line(origin, f"{origin}/{run.slug}/true", log["t_s"], np.full(len(log["t_s"]), true_w1[i]), f"{run.label}: W1_{a} true (1)", rgb, True)
+            else:
+                point(origin, f"{origin}/{run.slug}/final", t_end, s["w1_final_estimate"][i], f"{run.label}: Ŵ1_{a} final, summary only (1)", rgb)
+        if log is not None:
+            titles["compare/position_error"] = "Position error |pd − p| of each run (m)"
+            titles["compare/rate_error"] = "Rate error |e| of each run (rad/s)"
+            line("compare/position_error", f"compare/position_error/{run.slug}", log["t_s"], np.linalg.norm(log["pos_d_m"] - log["pos_m"], axis=1),
+                 f"{run.label}: |pd − p| (m)", rgb)
+            line("compare/rate_error", f"compare/rate_error/{run.slug}", log["t_s"], np.linalg.norm(log["e_rad_s"], axis=1), f"{run.label}: |e| (rad/s)", rgb)
+
+    def view(origin: str) -> rrb.TimeSeriesView:
+        data = plots.get(origin, [])
+        y = _union([style.steady_range(t, [v], include_transient) if len(t) > 1 else style.steady_range(t, [v], True) for t, v in data])
+        corner = "RightTop"
+        if y is not None:  # room above the data for the legend
+            y = (y[0], y[1] + style.legend_headroom(len(data)) * (y[1] - y[0]))
+        return rrb.TimeSeriesView(name=titles[origin], origin=origin,
+                                  axis_y=rrb.ScalarAxis(range=y, zoom_lock=False) if y is not None else None,
+                                  plot_legend=rrb.PlotLegend(corner=getattr(rrb.components.Corner2D, corner), visible=True))
+
+    tabs = [rrb.Vertical(*(view(f"compare/inertia/{ix}") for ix in INERTIA), name="Inertia"),
+            rrb.Vertical(*(view(f"compare/w1/{a}") for a in AXES), name="Ŵ1")]
+    if "compare/position_error" in plots:
+        tabs.append(rrb.Vertical(view("compare/position_error"), view("compare/rate_error"), name="Tracking errors"))
+    with_log = [r for r in runs if r.log is not None]
+    left = [rrb.TextDocumentView(name="Runs compared", origin="compare/runs")]
+    if with_log:
+        lo, hi = path_bounds(*(r.log["pos_m"] for r in with_log))
+        c = 0.5 * (lo + hi)
+        span = float(max(hi[0] - lo[0], hi[1] - lo[1], 1.0)) + 1.0
+        left.insert(0, rrb.Spatial3DView(name="Flown paths (one hue per run)", origin="world",
+                                         eye_controls=rrb.EyeControls3D(position=[c[0] - span, c[1] - span, c[2] + 0.8 * span],
+                                                                        look_target=list(c), eye_up=[0.0, 0.0, 1.0])))
+    bp = rrb.Blueprint(rrb.Horizontal(rrb.Vertical(*left, row_shares=[3, 2] if with_log else None), rrb.Tabs(*tabs), column_shares=[2, 3]),
+                       collapse_panels=True)
+    rec.save(path, default_blueprint=bp)
+    rec.send_recording_name("compare: " + " vs ".join(r.label for r in runs))
+    for entity, item in pending:
+        if isinstance(item, tuple):
+            rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=item[0])], columns=rr.Scalars.columns(scalars=item[1]))
+        else:
+            rec.log(entity, item, static=True)
+    if with_log:
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        log_ground(rec, lo, hi)
+        for k, run in enumerate(runs):
+            if run.log is None:
+                continue
+            rgb = style.RUN_RGB[k % len(style.RUN_RGB)]
+            rec.log(f"world/{run.slug}/path", rr.LineStrips3D([run.log["pos_m"]], colors=[rgb], radii=0.005), static=True)
+            rec.log(f"world/{run.slug}/now", rr.Points3D.from_fields(colors=[rgb], radii=0.04), static=True)
+            rec.send_columns(f"world/{run.slug}/now", indexes=[rr.TimeColumn(TIMELINE, duration=run.log["t_s"])],
+                             columns=rr.Points3D.columns(positions=run.log["pos_m"]).partition([1] * len(run.log["t_s"])))
+    rec.log("compare/runs", rr.TextDocument(runs_markdown(runs), media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
+def runs_markdown(runs: list[Run]) -> str:
+    lines = ["| run | scenario · variant · seed | status | verdict | final error Ix / Iy / Iz (%) | shown |", "|---|---|---|---|---|---|"]
+    for r in runs:
+        s = r.summary
+        err = " / ".join(f"{e:+.2f}" for e in s["inertia_error_pct"])
+        shown = "full log" if r.log is not None else "summary only (no flight.npz): final estimates as markers"
+        verdict = "pass" if s.get("expectations_passed") else "**FAIL**"
+        lines.append(f"| {r.label} | {s['scenario']} · {s['variant']} · seed {s.get('seed', '?')} | {s['status']} | {verdict} | {err} | {shown} |")
+    lines += ["", "Folders: " + ", ".join(f"`{r.folder}`" for r in runs)]
+    return "\n".join(lines)
+
+
+def rerun_executable() -> str:
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if not Path(exe).exists() and not shutil.which(exe):
+        raise QuadadaptError("view: the rerun viewer is not installed (it comes with rerun-sdk)")
+    return exe
+
+
+def has_display() -> bool:
+    return sys.platform in ("darwin", "win32") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def viewer_command(files: list[str], serve: bool, bind: str = "127.0.0.1", web_port: int = 9090, grpc_port: int = 9876) -> list[str]:
+    """The rerun command line: a native viewer, or a web viewer served on ``bind``."""
+    cmd = [rerun_executable(), "--bind", bind, "--port", str(grpc_port)]
+    if serve:
+        cmd += ["--serve-web", "--web-viewer-port", str(web_port)]
+    return cmd + list(files)
+
+
+def open_viewer(files: list[str], serve: bool, keep_serving: bool = False, bind: str = "127.0.0.1",
+                web_port: int = 9090, grpc_port: int = 9876) -> int:
+    """Start the viewer. By default wait for it (Ctrl-C stops it, and the server with it);
+    with ``keep_serving`` leave it running and return at once."""
+    if not serve and not has_display():
+        raise QuadadaptError("view: no display here; use --serve to serve a web viewer (on 127.0.0.1) instead")
+    cmd = viewer_command(files, serve, bind, web_port, grpc_port)
+    if serve:
+        print(f"serving on http://{bind}:{web_port} (gRPC port {grpc_port})" + ("" if keep_serving else "; Ctrl-C stops it"), flush=True)
+    proc = subprocess.Popen(cmd, start_new_session=keep_serving)
+    if keep_serving:
+        print(f"viewer left running as process {proc.pid} (stop it with: kill {proc.pid})")
+        return 0
+    try:
+        return proc.wait()
+    except KeyboardInterrupt:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        return 0
+
+
+def run_blueprint_file(run_dir: str | Path, path: str | Path, include_transient: bool) -> Path | None:
+    """A ``.rbl`` layout for one run's recording with its y ranges recomputed (to include the
+    transient); None when the folder has no log."""
+    from quadadapt.results.recording import APPLICATION_ID, blueprint, plots_of_log, top_view_frame
+
+    run_dir = Path(run_dir)
+    if not (run_dir / LOG).is_file():
+        return None
+    summary = json.loads((run_dir / SUMMARY).read_text())
+    log = load_log(run_dir)
+    limit = summary.get("rotor_thrust_limit_n")
+    plots = plots_of_log(log, np.array(summary["inertia_true_kg_m2"]), np.array(summary["w1_true"]), limit)
+    center, height = top_view_frame(log["pos_m"], log["pos_d_m"])
+    blueprint(log, plots, include_transient, center, height).save(APPLICATION_ID, str(path))
+    return Path(path)
+
+
+def view_files(run_dirs: list[str], out: str | Path, include_transient: bool) -> list[str]:
+    """What to open: one run's recording (with a recomputed layout when asked), or the
+    comparison of several written to ``out``."""
+    runs = [Path(d) for d in run_dirs]
+    for r in runs:
+        if not (r / SUMMARY).is_file():
+            raise QuadadaptError(f"{r}: not a run folder (no {SUMMARY})")
+    if len(runs) == 1 and (runs[0] / RECORDING).is_file():
+        files = [str(runs[0] / RECORDING)]
+        if include_transient:
+            bp = run_blueprint_file(runs[0], Path(out).with_suffix(".rbl"), True)
+            files += [str(bp)] if bp else []
+        return files
+    return [str(write_comparison(runs, out, include_transient))]

@@ -1,0 +1,133 @@
+"""Headless screenshots of the Rerun recordings, for the README (docs/img/).
+
+    python scripts/screenshots.py [--runs DIR] [--out docs/img]
+
+Flies ``identify`` and its ``fixed-nominal`` baseline into DIR (default: a temporary folder)
+unless they are there, then opens them in a headless Rerun viewer (software Vulkan: needs
+``apt-get install -y mesa-vulkan-drivers`` on a machine without a GPU) and saves: each plot tab
+at the end of the flight, the 3D views at several times, and the two-run comparison. Every PNG
+is downscaled and palette-quantised to stay small.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from quadadapt.results.run_folder import RECORDING, SUMMARY, run_scenario  # noqa: E402
+
+
+def _fly(runs: Path) -> tuple[Path, Path]:
+    from quadadapt.assets import find_scenario
+    from quadadapt.scenario import load_scenario
+
+    scenario = load_scenario(find_scenario("identify"))
+    adaptive, fixed = runs / "identify", runs / "identify-fixed-nominal"
+    for folder, sc in ((adaptive, scenario), (fixed, scenario.with_variant("fixed-nominal"))):
+        if not (folder / SUMMARY).is_file():
+            print(f"flying {sc.name} ({sc.controller.variant}) -> {folder}", flush=True)
+            run_scenario(sc, folder)
+    return adaptive, fixed
+
+
+def _shrink(src: Path, dst: Path, width: int) -> None:
+    from PIL import Image
+
+    img = Image.open(src).convert("RGB")
+    if img.width > width:
+        img = img.resize((width, round(img.height * width / img.width)), Image.LANCZOS)
+    img.quantize(colors=192, method=Image.Quantize.MEDIANCUT).save(dst, optimize=True)
+    print(f"{dst} ({dst.stat().st_size // 1024} kB)")
+
+
+class Shooter:
+    def __init__(self, port: int, raw: Path) -> None:
+        from rerun.experimental import ViewerClient
+
+        rerun_exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+        self.client = ViewerClient.spawn(headless=True, port=port, hide_welcome_screen=True, executable_path=rerun_exe)
+        self.raw = raw
+
+    def open(self, rrd: Path) -> None:
+        self.client.open(str(rrd))
+        for _ in range(100):
+            state = self.client.get_state()
+            if not state.loading and state.recordings and state.active_recording is not None:
+                break
+            time.sleep(0.2)
+        self.store = self.client.get_state().active_recording
+
+    def tab(self, name: str) -> None:
+        bp = self.client.get_blueprint()
+        doc = bp.blueprint
+        names = {k: v["ContainerBlueprint"].get("display_name") for k, v in doc.items() if "ContainerBlueprint" in v}
+        for key, value in doc.items():
+            box = value.get("ContainerBlueprint", {})
+            if box.get("container_kind") == "Tabs":
+                for child in box["contents"]:
+                    if names.get(child) == name:
+                        box["active_tab"] = child
+        self.client.set_blueprint(doc, store_id=self.store)
+
+    def shot(self, name: str, t_s: float, width: int, out: Path, view: str | None = None) -> None:
+        self.client.set_time("sim_time", duration=t_s, play_state="paused")
+        time.sleep(1.0)
+        view_id = None
+        if view is not None:
+            view_id = next(v.view_id for v in self.client.get_state().views if v.name == view)
+        raw = self.raw / f"{name}.png"
+        self.client.save_screenshot(str(raw), view_id=view_id)
+        _shrink(raw, out / f"{name}.png", width)
+
+    def quit(self) -> None:
+        self.client.quit()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", help="folder for the two runs (default: a temporary folder)")
+    parser.add_argument("--out", default=str(REPO / "docs" / "img"), help="where the PNGs go (default docs/img)")
+    parser.add_argument("--port", type=int, default=9931, help="port of the headless viewer")
+    parser.add_argument("--only", nargs="*", help="only these shots (names without .png)")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="quadadapt-shots-"))
+    runs = Path(args.runs) if args.runs else tmp / "runs"
+    adaptive, fixed = _fly(runs)
+    from quadadapt.results.view import write_comparison
+
+    comparison = write_comparison([adaptive, fixed], tmp / "comparison.rrd")
+    want = lambda name: not args.only or name in args.only  # noqa: E731
+    shooter = Shooter(args.port, tmp)
+    try:
+        shooter.open(adaptive / RECORDING)
+        time.sleep(6.0)  # let the viewer's start-up notifications fade
+        for tab, name in (("Identification", "tab_identification"), ("Tracking", "tab_tracking"), ("Actuation", "tab_actuation"), ("Run", "tab_run")):
+            if want(name):
+                shooter.tab(tab)
+                shooter.shot(name, 29.9, 1400, out)
+        for t in (2.0, 12.0, 29.9):
+            name = f"chase_t{t:04.1f}s".replace(".", "_")
+            if want(name):
+                shooter.shot(name, t, 760, out, view="Chase (follows the vehicle)")
+        if want("top_t12s"):
+            shooter.shot("top_t12s", 12.0, 640, out, view="Top (from above)")
+        if want("compare_two_runs"):
+            shooter.open(comparison)
+            time.sleep(1.0)
+            shooter.shot("compare_two_runs", 29.9, 1400, out)
+    finally:
+        shooter.quit()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
