@@ -54,25 +54,25 @@ def _legend_outside(ax) -> None:
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, frameon=False)
 
 
-def _steady(ax, t, series, include_transient: bool) -> None:
-    y = style.steady_range(t, series, include_transient)
+def _steady(ax, t, series, include_transient: bool, references=None) -> None:
+    y = style.steady_range(t, series, include_transient, whole=references)
     if y is not None:
         ax.set_ylim(*y)
     ax.set_xlim(float(t[0]), float(t[-1])) if len(t) > 1 else None
 
 
-def _three(plt, t, actual, desired, labels, unit, title, include_transient, desired_label="desired"):
+def _three(plt, t, actual, desired, labels, unit, title, include_transient, desired_label="desired", desired_is_reference=True):
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6), layout="constrained")
     for i, ax in enumerate(axes):
         c = style.mpl(style.AXIS_RGB[i])
         ax.plot(t, actual[:, i], color=c, label=f"{labels[i]} ({unit})", **ACTUAL_KW)
-        series = [actual[:, i]]
+        series, references = [actual[:, i]], []
         if desired is not None:
             ax.plot(t, desired[:, i], color=c, label=f"{labels[i]} {desired_label} ({unit})", **REFERENCE_KW)
-            series.append(desired[:, i])
+            (references if desired_is_reference else series).append(desired[:, i])
         ax.set_ylabel(f"{labels[i]} ({unit})")
         ax.grid(True, alpha=0.3)
-        _steady(ax, t, series, include_transient)
+        _steady(ax, t, series, include_transient, references)
         _legend_outside(ax)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle(title)
@@ -101,7 +101,7 @@ def build_figures(run_dir: str | Path, include_transient: bool = False) -> dict[
         "fig5_w1_error": _three(plt, t, log["w1_hat"] - true_w1, None, ("w̃1_x", "w̃1_y", "w̃1_z"), "1", "Fig. 5: estimation error w̃1 = Ŵ1 − W1", tr),
         "fig6_w2_error": _three(plt, t, log["w2_hat_kg_m2"] - true_i, None, ("w̃2_x", "w̃2_y", "w̃2_z"), "kg·m²", "Fig. 6: estimation error w̃2 = Ŵ2 − W2⁻¹", tr),
         "fig7_torque": _three(plt, t, log["tau_cmd_nm"], log["wrench_achieved"][:, 1:], ("τp", "τq", "τr"), "N·m", "Fig. 7: torque τ, commanded and after the mixer", tr,
-                              desired_label="after mixer"),
+                              desired_label="after mixer", desired_is_reference=False),
     }
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
     err = log["pos_d_m"] - log["pos_m"]
@@ -147,7 +147,7 @@ def build_figures(run_dir: str | Path, include_transient: bool = False) -> dict[
         ax.axhline(summary["offline_inertia_kg_m2"][i], color="0.35", ls=":", lw=1.0, zorder=4, label=f"{name} offline LS (kg·m²)")
         ax.set_ylabel(f"{name} (kg·m²)")
         ax.grid(True, alpha=0.3)
-        _steady(ax, t, [log["w2_hat_kg_m2"][:, i], np.array([true_i[i]]), np.array([summary["offline_inertia_kg_m2"][i]])], tr)
+        _steady(ax, t, [log["w2_hat_kg_m2"][:, i]], tr, [np.array([true_i[i]]), np.array([summary["offline_inertia_kg_m2"][i]])])
         _legend_outside(ax)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle("Inertia: estimated against true")

@@ -139,12 +139,14 @@ def plots_of_log(log: dict[str, np.ndarray], true_inertia: np.ndarray, true_w1: 
 
 def time_series_view(plot: Plot, t: np.ndarray, include_transient: bool) -> rrb.TimeSeriesView:
     """A plot with its y range on the steady part and its legend in the emptiest corner."""
-    values = [s.values for s in plot.series]
+    # References without a transient of their own (desired, true, limit) are ranged whole.
+    whole = [s.values for s in plot.series if s.path.endswith(("_desired", "/true", "/limit"))]
+    values = [s.values for s in plot.series if not s.path.endswith(("_desired", "/true", "/limit"))]
     t = plot.t if plot.t is not None else t
-    y = style.steady_range(t, values, include_transient)
+    y = style.steady_range(t, values, include_transient, whole=whole)
     corner = "RightTop"
     if y is not None:  # room above the data for the legend, so that it covers none of it
-        y = (y[0], y[1] + style.legend_headroom(len(values)) * (y[1] - y[0]))
+        y = (y[0], y[1] + style.legend_headroom(len(plot.series)) * (y[1] - y[0]))
     return rrb.TimeSeriesView(
         name=plot.title,
         origin=plot.origin,

@@ -39,13 +39,16 @@ def mpl(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
 
 
 def steady_range(t: np.ndarray, series: list[np.ndarray], include_transient: bool = False,
-                 transient_s: float = TRANSIENT_S, pad: float = 0.08, min_span: float = 0.0) -> tuple[float, float] | None:
-    """A y range that holds every series after the transient (all of it on request), padded by
-    ``pad`` of the span on each side; None when there is nothing finite to range over."""
+                 transient_s: float = TRANSIENT_S, pad: float = 0.08, min_span: float = 0.0,
+                 whole: list[np.ndarray] | None = None) -> tuple[float, float] | None:
+    """A y range that holds every series after the transient (all of it on request) and every
+    ``whole`` series (references: desired and true values have no transient) over the whole
+    flight, padded by ``pad`` of the span on each side; None when there is nothing finite."""
     t = np.asarray(t, dtype=float)
     keep = np.ones(len(t), bool) if include_transient or len(t) == 0 or t[-1] - t[0] <= 2 * transient_s else t >= t[0] + transient_s
     values = [np.asarray(s, dtype=float)[keep[: len(s)]] if np.ndim(s) and len(s) == len(t) else np.atleast_1d(np.asarray(s, dtype=float))
               for s in series]
+    values += [np.atleast_1d(np.asarray(s, dtype=float)) for s in (whole or [])]
     values = [v[np.isfinite(v)] for v in values]
     values = [v for v in values if v.size]
     if not values:
@@ -62,28 +65,3 @@ def legend_headroom(n_series: int) -> float:
     ``n_series`` rows clear of the data (about 5 % of a plot's height per row)."""
     h = min(0.45, 0.045 * n_series + 0.05)
     return h / (1.0 - h) * 1.16
-
-
-def legend_corner(t: np.ndarray, series: list[np.ndarray], y_range: tuple[float, float] | None) -> str:
-    """Where a legend covers the least data: "RightTop", "RightBottom", "LeftTop" or
-    "LeftBottom" (Rerun's Corner2D names); the corner whose quarter of the plot holds the fewest
-    samples."""
-    t = np.asarray(t, dtype=float)
-    if y_range is None or len(t) < 2:
-        return "RightTop"
-    lo, hi = y_range
-    mid_y, mid_t = 0.5 * (lo + hi), 0.5 * (t[0] + t[-1])
-    counts = {"RightTop": 0, "RightBottom": 0, "LeftTop": 0, "LeftBottom": 0}
-    for s in series:
-        s = np.asarray(s, dtype=float)
-        if s.ndim == 0 or len(s) != len(t):
-            continue
-        right, top = t >= mid_t, s >= mid_y
-        # Only the outer third of the height counts as under a legend box.
-        upper, lower = s >= hi - (hi - lo) / 3, s <= lo + (hi - lo) / 3
-        counts["RightTop"] += int(np.sum(right & upper & top))
-        counts["RightBottom"] += int(np.sum(right & lower & ~top))
-        counts["LeftTop"] += int(np.sum(~right & upper & top))
-        counts["LeftBottom"] += int(np.sum(~right & lower & ~top))
-    order = ("RightTop", "RightBottom", "LeftBottom", "LeftTop")  # prefer the right side on ties
-    return min(order, key=lambda k: (counts[k], order.index(k)))

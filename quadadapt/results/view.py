@@ -100,10 +100,11 @@ def write_comparison(run_dirs: list[str | Path], path: str | Path, include_trans
     pending: list[tuple[str, Any]] = []  # (entity, style) logged after the blueprint
 
     def line(origin: str, entity: str, t: np.ndarray, v: np.ndarray, name: str, rgb, reference: bool = False) -> None:
-        color = style.lighter(rgb, 0.55) if reference else rgb
+        color = style.lighter(rgb, 0.35) if reference else rgb
         pending.append((entity, rr.SeriesLines(names=name, widths=1.0 if reference else 2.0, colors=[color])))
         pending.append((entity, (t, np.asarray(v, dtype=float))))
-        plots.setdefault(origin, []).append((t, np.asarray(v, dtype=float)))
+        # A reference (true value) has no transient: ranged whole, like a single marker.
+        plots.setdefault(origin, []).append((t[[0, -1]], np.asarray(v, dtype=float)[[0, -1]]) if reference else (t, np.asarray(v, dtype=float)))
 
     def point(origin: str, entity: str, t_s: float, value: float, name: str, rgb) -> None:
         pending.append((entity, rr.SeriesPoints(names=name, colors=[rgb], markers="circle", marker_sizes=6.0)))
