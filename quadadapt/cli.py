@@ -153,14 +153,15 @@ def _cmd_video(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from quadadapt.results.export import export_log
 
-    print(export_log(args.run, args.format, args.out))
+    path, rows, columns = export_log(args.run, args.format, args.out, with_shape=True)
+    print(f"{path}: {rows} rows x {columns} columns")
     return EXIT_OK
 
 
 def _table(header: list[str], rows: list[list[str]]) -> str:
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
-    return "\n".join([fmt.format(*header)] + [fmt.format(*r) for r in rows])
+    return "\n".join(line.rstrip() for line in [fmt.format(*header)] + [fmt.format(*r) for r in rows])
 
 
 def _version() -> str:

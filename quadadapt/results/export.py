@@ -50,9 +50,9 @@ def flat_columns(log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return out
 
 
-def export_log(run_dir: str | Path, fmt: str = "csv", out: str | Path | None = None) -> Path:
+def export_log(run_dir: str | Path, fmt: str = "csv", out: str | Path | None = None, with_shape: bool = False):
     """Write the run's log as ``flight.csv`` or ``flight.parquet`` (in the run folder unless
-    ``out`` is given); returns the path."""
+    ``out`` is given); returns the path (and the number of rows and columns with ``with_shape``)."""
     run = Path(run_dir)
     if not (run / LOG).is_file():
         raise QuadadaptError(f"{run}: no {LOG} to export (a sweep flight keeps only its summary; its row is in results.csv)")
@@ -67,7 +67,7 @@ def export_log(run_dir: str | Path, fmt: str = "csv", out: str | Path | None = N
         except ImportError:
             raise QuadadaptError("export: parquet needs pyarrow; pip install -e '.[parquet]' (or use --format csv)") from None
         pq.write_table(pa.table({k: pa.array(v) for k, v in columns.items()}), path)
-        return path
+        return (path, len(columns["t_s"]), len(columns)) if with_shape else path
     names = list(columns)
     data = np.column_stack([columns[n].astype(float) for n in names])
     with open(path, "w", newline="") as f:
@@ -75,4 +75,4 @@ def export_log(run_dir: str | Path, fmt: str = "csv", out: str | Path | None = N
         writer.writerow(names)
         for row in data:
             writer.writerow([repr(float(x)) for x in row])
-    return path
+    return (path, len(data), len(names)) if with_shape else path

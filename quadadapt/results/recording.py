@@ -137,7 +137,7 @@ def plots_of_log(log: dict[str, np.ndarray], true_inertia: np.ndarray, true_w1: 
     }
 
 
-def time_series_view(plot: Plot, t: np.ndarray, include_transient: bool) -> rrb.TimeSeriesView:
+def time_series_view(plot: Plot, t: np.ndarray, include_transient: bool, plot_px: float = 280.0) -> rrb.TimeSeriesView:
     """A plot with its y range on the steady part and its legend in the emptiest corner."""
     # References without a transient of their own (desired, true, limit) are ranged whole.
     whole = [s.values for s in plot.series if s.path.endswith(("_desired", "/true", "/limit"))]
@@ -145,8 +145,8 @@ def time_series_view(plot: Plot, t: np.ndarray, include_transient: bool) -> rrb.
     t = plot.t if plot.t is not None else t
     y = style.steady_range(t, values, include_transient, whole=whole)
     corner = "RightTop"
-    if y is not None:  # room above the data for the legend, so that it covers none of it
-        y = (y[0], y[1] + style.legend_headroom(len(plot.series)) * (y[1] - y[0]))
+    # Room above the data on the right for the legend, so that it covers none of it.
+    y = style.room_for_legend(y, [(t, s.values) for s in plot.series], len(plot.series), plot_px=plot_px)
     return rrb.TimeSeriesView(
         name=plot.title,
         origin=plot.origin,
@@ -193,18 +193,18 @@ def path_bounds(*paths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def log_ground(rec: rr.RecordingStream, lo: np.ndarray, hi: np.ndarray, path: str = "world/ground") -> None:
-    """An opaque ground plate at z = 0 with a 0.5 m grid, covering the flown area plus 1 m."""
+    """An opaque ground plate at z = 0 with a 0.5 m grid, covering the flown area plus 3 m."""
     step = 0.5
-    x0, y0 = np.floor((lo[:2] - 1.0) / step) * step
-    x1, y1 = np.ceil((hi[:2] + 1.0) / step) * step
+    x0, y0 = np.floor((lo[:2] - 3.0) / step) * step
+    x1, y1 = np.ceil((hi[:2] + 3.0) / step) * step
     rec.log(f"{path}/plate", rr.Boxes3D(centers=[[(x0 + x1) / 2, (y0 + y1) / 2, -0.003]], half_sizes=[[(x1 - x0) / 2, (y1 - y0) / 2, 0.002]],
                                        colors=[[58, 66, 78]], fill_mode="solid"), static=True)
     lines = [[[x, y0, 0.0], [x, y1, 0.0]] for x in np.arange(x0, x1 + 1e-9, step)]
     lines += [[[x0, y, 0.0], [x1, y, 0.0]] for y in np.arange(y0, y1 + 1e-9, step)]
-    rec.log(f"{path}/grid", rr.LineStrips3D(lines, colors=[[120, 132, 148]], radii=0.002), static=True)
+    rec.log(f"{path}/grid", rr.LineStrips3D(lines, colors=[[120, 132, 148]], radii=rr.Radius.ui_points(1.0)), static=True)
 
 
-def log_trail(rec: rr.RecordingStream, path: str, t: np.ndarray, pos: np.ndarray, rgb, radius: float) -> None:
+def log_trail(rec: rr.RecordingStream, path: str, t: np.ndarray, pos: np.ndarray, rgb, radius_ui_points: float) -> None:
     """The path from t = 0 up to now: one line strip per 1/TRAIL_HZ s of flight, each ending at
     the position of that instant (decimated to TRAIL_POINT_HZ), so the viewer's latest-at shows
     the trail flown so far and nothing ahead."""
@@ -222,7 +222,7 @@ def log_trail(rec: rr.RecordingStream, path: str, t: np.ndarray, pos: np.ndarray
         pts = pos[idx] if len(idx) > 1 else pos[[k, k]]
         strips.append(pts)
         lengths.append(len(pts))
-    rec.log(path, rr.LineStrips3D.from_fields(colors=[rgb], radii=radius), static=True)
+    rec.log(path, rr.LineStrips3D.from_fields(colors=[rgb], radii=rr.Radius.ui_points(radius_ui_points)), static=True)
     rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=t[keys])],
                      columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(strips)))
 
@@ -268,7 +268,8 @@ def summary_markdown(summary: dict[str, Any]) -> str:
     for e in summary.get("expectations", []):
         value = e.get("value")
         value = f"{value:.4g}" if isinstance(value, float) else str(value)
-        lines.append(f"| {e['name']} | {value} | {'pass' if e['passed'] else '**FAIL**'} |")
+        name = e["name"].replace("|", "\\|")  # a table cell: the bars of |x| escaped
+        lines.append(f"| {name} | {value} | {'pass' if e['passed'] else '**FAIL**'} |")
     for w in summary.get("warnings", []):
         lines.append(f"- warning: {w}")
     return "\n".join(lines)
@@ -280,10 +281,13 @@ def blueprint(log: dict[str, np.ndarray] | None = None, plots: dict[str, list[Pl
     documents. With the log, each plot's y range covers its steady part."""
     t = log["t_s"] if log is not None else np.zeros(0)
 
-    def view(p: Plot) -> rrb.TimeSeriesView:
-        return time_series_view(p, t, include_transient) if log is not None else rrb.TimeSeriesView(name=p.title, origin=p.origin)
+    def view(p: Plot, rows: int) -> rrb.TimeSeriesView:
+        if log is None:
+            return rrb.TimeSeriesView(name=p.title, origin=p.origin)
+        return time_series_view(p, t, include_transient, style.plot_height_px(rows))
 
-    tabs = [rrb.Grid(*(view(p) for p in tab), name=name) for name, tab in (plots or {}).items()]
+    # A grid of n plots lays them out in two columns: ceil(n / 2) rows.
+    tabs = [rrb.Grid(*(view(p, (len(tab) + 1) // 2) for p in tab), name=name) for name, tab in (plots or {}).items()]
     tabs.append(rrb.Horizontal(rrb.TextDocumentView(name="Summary and verdict", origin="run/summary"),
                                rrb.TextDocumentView(name="Scenario (resolved)", origin="run/scenario"), name="Run"))
     c = np.zeros(3) if top_center is None else np.asarray(top_center, dtype=float)
@@ -291,11 +295,13 @@ def blueprint(log: dict[str, np.ndarray] | None = None, plots: dict[str, list[Pl
         name="Chase (follows the vehicle)",
         origin="world/follow",
         contents=["+ /world/**"],
-        eye_controls=rrb.EyeControls3D(position=[-0.75, -0.75, 0.4], look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0]),
+        line_grid=False,  # the logged ground grid is the ground
+        eye_controls=rrb.EyeControls3D(position=[-0.6, -0.6, 0.32], look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0]),
     )
     top = rrb.Spatial3DView(
         name="Top (from above)",
         origin="world",
+        line_grid=False,
         eye_controls=rrb.EyeControls3D(position=[c[0], c[1] - 0.01, top_height], look_target=[c[0], c[1], 0.0], eye_up=[0.0, 1.0, 0.0]),
     )
     left = rrb.Vertical(chase, rrb.Horizontal(top, rrb.TextDocumentView(name="Legend", origin="run/legend"), column_shares=[3, 2]),
@@ -354,10 +360,10 @@ def write_recording(result: FlightResult, path: str | Path, application_id: str 
     vectors = np.zeros((n * 4, 3))
     vectors[:, 2] = m_per_n * log["rotor_thrust_n"].reshape(-1)
     # Static origins and style; the vectors are temporal (a static vectors component would hide them).
-    rec.log("world/vehicle/rotor_thrust", rr.Arrows3D.from_fields(origins=rotor_pos, colors=[style.THRUST_RGB] * 4, radii=0.006), static=True)
+    rec.log("world/vehicle/rotor_thrust", rr.Arrows3D.from_fields(origins=rotor_pos, colors=[style.THRUST_RGB] * 4, radii=0.008), static=True)
     rec.send_columns("world/vehicle/rotor_thrust", indexes=[times], columns=rr.Arrows3D.columns(vectors=vectors).partition([4] * n))
-    log_trail(rec, "world/trail/flown", log["t_s"], log["pos_m"], style.FLOWN_RGB, 0.0045)
-    log_trail(rec, "world/trail/desired", log["t_s"], log["pos_d_m"], style.DESIRED_RGB, 0.0025)
+    log_trail(rec, "world/trail/flown", log["t_s"], log["pos_m"], style.FLOWN_RGB, 2.5)
+    log_trail(rec, "world/trail/desired", log["t_s"], log["pos_d_m"], style.DESIRED_RGB, 1.5)
     rec.log("world/setpoint", rr.Points3D.from_fields(colors=[style.SETPOINT_RGB], radii=0.02), static=True)
     rec.send_columns("world/setpoint", indexes=[times], columns=rr.Points3D.columns(positions=log["pos_d_m"]).partition([1] * n))
     if n:

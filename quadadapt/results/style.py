@@ -39,7 +39,7 @@ def mpl(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
 
 
 def steady_range(t: np.ndarray, series: list[np.ndarray], include_transient: bool = False,
-                 transient_s: float = TRANSIENT_S, pad: float = 0.08, min_span: float = 0.0,
+                 transient_s: float = TRANSIENT_S, pad: float = 0.1, min_span: float = 0.0,
                  whole: list[np.ndarray] | None = None) -> tuple[float, float] | None:
     """A y range that holds every series after the transient (all of it on request) and every
     ``whole`` series (references: desired and true values have no transient) over the whole
@@ -60,8 +60,38 @@ def steady_range(t: np.ndarray, series: list[np.ndarray], include_transient: boo
     return lo - pad * span, hi + pad * span
 
 
-def legend_headroom(n_series: int) -> float:
-    """Extra room above the data, as a fraction of its span, that keeps a top legend of
-    ``n_series`` rows clear of the data (about 5 % of a plot's height per row)."""
-    h = min(0.45, 0.045 * n_series + 0.05)
-    return h / (1.0 - h) * 1.16
+def legend_fraction(n_series: int, plot_px: float = 280.0) -> float:
+    """The share of a plot's height a top legend of ``n_series`` rows takes in a plot
+    ``plot_px`` high (280: a third of a 1080p screen), measured on Rerun 0.41: 23 px a row plus
+    14 px of margins."""
+    return min(0.7, (23.0 * n_series + 14.0) / plot_px)
+
+
+def plot_height_px(rows: int, screen_px: float = 840.0) -> float:
+    """About how high each plot of a column of ``rows`` plots is on a 1080p screen."""
+    return screen_px / max(rows, 1)
+
+
+def room_for_legend(y_range: tuple[float, float] | None, data: list[tuple[np.ndarray, np.ndarray]], n_series: int,
+                    right_share: float = 0.4, plot_px: float = 280.0) -> tuple[float, float] | None:
+    """Raise the top of ``y_range`` just enough that a legend in the top right corner (the right
+    ``right_share`` of the time axis, :func:`legend_fraction` of the height) covers no data;
+    ``data`` is (t, values) per series."""
+    if y_range is None:
+        return None
+    lo, hi = y_range
+    right_max = -np.inf
+    for t, v in data:
+        t, v = np.asarray(t, dtype=float), np.asarray(v, dtype=float)
+        if len(t) == 0 or len(t) != len(v):
+            continue
+        t_end = max((float(np.max(tt)) for tt, _ in data if len(tt)), default=0.0)
+        right = t >= t_end * (1.0 - right_share)
+        if np.any(right & np.isfinite(v)):
+            right_max = max(right_max, float(np.max(v[right & np.isfinite(v)])))
+    if not np.isfinite(right_max):
+        return y_range
+    h = legend_fraction(n_series, plot_px)
+    gap = 0.06 * (hi - lo)
+    top = (right_max + gap - h * lo) / (1.0 - h)
+    return lo, max(hi, top)

@@ -140,12 +140,12 @@ def write_comparison(run_dirs: list[str | Path], path: str | Path, include_trans
                  f"{run.label}: |pd − p| (m)", rgb)
             line("compare/rate_error", f"compare/rate_error/{run.slug}", log["t_s"], np.linalg.norm(log["e_rad_s"], axis=1), f"{run.label}: |e| (rad/s)", rgb)
 
-    def view(origin: str) -> rrb.TimeSeriesView:
+    def view(origin: str, rows: int = 3) -> rrb.TimeSeriesView:
         data = plots.get(origin, [])
-        y = _union([style.steady_range(t, [v], include_transient) if len(t) > 1 else style.steady_range(t, [v], True) for t, v in data])
+        raw = _union([style.steady_range(t, [v], include_transient or len(t) < 2, pad=0.0) for t, v in data])
+        y = None if raw is None else style.steady_range(np.zeros(2), [np.array(raw)], True)  # padded once, on the union
         corner = "RightTop"
-        if y is not None:  # room above the data for the legend
-            y = (y[0], y[1] + style.legend_headroom(len(data)) * (y[1] - y[0]))
+        y = style.room_for_legend(y, data, len(data), plot_px=style.plot_height_px(rows))  # room on the right for the legend
         return rrb.TimeSeriesView(name=titles[origin], origin=origin,
                                   axis_y=rrb.ScalarAxis(range=y, zoom_lock=False) if y is not None else None,
                                   plot_legend=rrb.PlotLegend(corner=getattr(rrb.components.Corner2D, corner), visible=True))
@@ -153,7 +153,7 @@ def write_comparison(run_dirs: list[str | Path], path: str | Path, include_trans
     tabs = [rrb.Vertical(*(view(f"compare/inertia/{ix}") for ix in INERTIA), name="Inertia"),
             rrb.Vertical(*(view(f"compare/w1/{a}") for a in AXES), name="Ŵ1")]
     if "compare/position_error" in plots:
-        tabs.append(rrb.Vertical(view("compare/position_error"), view("compare/rate_error"), name="Tracking errors"))
+        tabs.append(rrb.Vertical(view("compare/position_error", 2), view("compare/rate_error", 2), name="Tracking errors"))
     with_log = [r for r in runs if r.log is not None]
     left = [rrb.TextDocumentView(name="Runs compared", origin="compare/runs")]
     if with_log:
