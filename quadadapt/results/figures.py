@@ -36,7 +36,7 @@ RC = {
     "pdf.fonttype": 42,                   # TrueType in PDF (editable, no Type 3)
 }
 ACTUAL_KW = {"lw": 1.8, "zorder": 2}
-REFERENCE_KW = {"lw": 1.0, "ls": (0, (4, 2)), "zorder": 3, "alpha": 0.95}
+REFERENCE_KW = {"lw": 1.1, "ls": (0, (4, 2)), "zorder": 3}
 
 
 def _pyplot():
@@ -61,14 +61,15 @@ def _steady(ax, t, series, include_transient: bool, references=None) -> None:
     ax.set_xlim(float(t[0]), float(t[-1])) if len(t) > 1 else None
 
 
-def _three(plt, t, actual, desired, labels, unit, title, include_transient, desired_label="desired", desired_is_reference=True):
+def _three(plt, t, actual, desired, labels, unit, title, include_transient, desired_label="desired", desired_is_reference=True,
+           actual_label=""):
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6), layout="constrained")
     for i, ax in enumerate(axes):
         c = style.mpl(style.AXIS_RGB[i])
-        ax.plot(t, actual[:, i], color=c, label=f"{labels[i]} ({unit})", **ACTUAL_KW)
+        ax.plot(t, actual[:, i], color=c, label=f"{labels[i]}{' ' + actual_label if actual_label else ''} ({unit})", **ACTUAL_KW)
         series, references = [actual[:, i]], []
         if desired is not None:
-            ax.plot(t, desired[:, i], color=c, label=f"{labels[i]} {desired_label} ({unit})", **REFERENCE_KW)
+            ax.plot(t, desired[:, i], color=style.mpl(style.lighter(style.AXIS_RGB[i], 0.4)), label=f"{labels[i]} {desired_label} ({unit})", **REFERENCE_KW)
             (references if desired_is_reference else series).append(desired[:, i])
         ax.set_ylabel(f"{labels[i]} ({unit})")
         ax.grid(True, alpha=0.3)
@@ -101,7 +102,7 @@ def build_figures(run_dir: str | Path, include_transient: bool = False) -> dict[
         "fig5_w1_error": _three(plt, t, log["w1_hat"] - true_w1, None, ("w̃1_x", "w̃1_y", "w̃1_z"), "1", "Fig. 5: estimation error w̃1 = Ŵ1 − W1", tr),
         "fig6_w2_error": _three(plt, t, log["w2_hat_kg_m2"] - true_i, None, ("w̃2_x", "w̃2_y", "w̃2_z"), "kg·m²", "Fig. 6: estimation error w̃2 = Ŵ2 − W2⁻¹", tr),
         "fig7_torque": _three(plt, t, log["tau_cmd_nm"], log["wrench_achieved"][:, 1:], ("τp", "τq", "τr"), "N·m", "Fig. 7: torque τ, commanded and after the mixer", tr,
-                              desired_label="after mixer", desired_is_reference=False),
+                              desired_label="after mixer", desired_is_reference=False, actual_label="commanded"),
     }
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
     err = log["pos_d_m"] - log["pos_m"]
@@ -143,7 +144,7 @@ def build_figures(run_dir: str | Path, include_transient: bool = False) -> dict[
     for i, (ax, name) in enumerate(zip(axes, ("Ix", "Iy", "Iz"))):
         c = style.mpl(style.AXIS_RGB[i])
         ax.plot(t, log["w2_hat_kg_m2"][:, i], color=c, label=f"{name} estimate (kg·m²)", **ACTUAL_KW)
-        ax.axhline(true_i[i], color=c, label=f"{name} true (kg·m²)", **REFERENCE_KW)
+        ax.axhline(true_i[i], color=style.mpl(style.lighter(style.AXIS_RGB[i], 0.4)), label=f"{name} true (kg·m²)", **REFERENCE_KW)
         ax.axhline(summary["offline_inertia_kg_m2"][i], color="0.35", ls=":", lw=1.0, zorder=4, label=f"{name} offline LS (kg·m²)")
         ax.set_ylabel(f"{name} (kg·m²)")
         ax.grid(True, alpha=0.3)

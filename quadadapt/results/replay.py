@@ -64,7 +64,8 @@ def scene_model(run_dir: str | Path):
     world = spec.worldbody
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0, 0, 0.05], material="grid", contype=0, conaffinity=0)
     world.add_light(name="sun", pos=[0, 0, 5], dir=[0, 0, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    cam = world.add_camera(name="chase", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, pos=[-1.2, -1.2, 1.6])
+    # scene.xml's chase camera, raised so that it looks straight at the vehicle (which starts at z = 1).
+    cam = world.add_camera(name="chase", mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM, pos=[-1.2, -1.2, 1.96])
     cam.alt.type = mujoco.mjtOrientation.mjORIENTATION_XYAXES
     cam.alt.xyaxes = [1, -1, 0, 0.4, 0.4, 1]
     spec.visual.headlight.diffuse = [0.6, 0.6, 0.6]
