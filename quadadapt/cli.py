@@ -100,8 +100,10 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 def _cmd_view(args: argparse.Namespace) -> int:
     import tempfile
 
-    from quadadapt.results.view import load_runs, open_viewer, view_files
+    from quadadapt.results.view import expand_run_dirs, load_runs, open_viewer, view_files
 
+    for note in expand_run_dirs(args.runs)[1]:
+        print(f"note: {note}", file=sys.stderr)
     runs = load_runs(args.runs)
     out = Path(args.save) if args.save else Path(tempfile.mkdtemp(prefix="quadadapt-view-")) / "comparison.rrd"
     files = view_files(args.runs, out, args.include_transient)
@@ -287,7 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     figures.add_argument("--include-transient", action="store_true", help="let the y ranges include the first 0.5 s (left out by default)")
     figures.set_defaults(func=_cmd_figures)
     view = sub.add_parser("view", help="open one run's recording, or several runs compared in one Rerun viewer")
-    view.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders; sweep flight folders (summary only) are shown by their final estimates")
+    view.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders, sweep flight folders (summary only: shown by their final estimates) or a sweep's output folder (its flights)")
     view.add_argument("--serve", action="store_true", help="serve a web viewer instead of opening the native one")
     view.add_argument("--keep-serving", action="store_true", help="leave the viewer or server running when this command ends (default: stop it)")
     view.add_argument("--bind", default="127.0.0.1", help="address the viewer's servers bind to (default: 127.0.0.1, this machine only)")

@@ -2,10 +2,11 @@
 
     python scripts/screenshots.py [--runs DIR] [--out docs/img]
 
-Flies ``identify`` and its ``fixed-nominal`` baseline into DIR (default: a temporary folder)
-unless they are there, then opens them in a headless Rerun viewer (software Vulkan: needs
+Flies ``identify`` and its ``fixed-nominal`` baseline, and the ``small`` sweep, into DIR
+(default: a temporary folder) unless they are there, then opens them in a headless Rerun viewer (software Vulkan: needs
 ``apt-get install -y mesa-vulkan-drivers`` on a machine without a GPU) and saves: each plot tab
-at the end of the flight, the 3D views at several times, and the two-run comparison. Every PNG
+at the end of the flight, the 3D views at several times, the two-run comparison and a
+comparison with the sweep's flights (summary only). Every PNG
 is downscaled and palette-quantised to stay small.
 """
 
@@ -43,7 +44,8 @@ def _shrink(src: Path, dst: Path, width: int) -> None:
     img = Image.open(src).convert("RGB")
     if img.width > width:
         img = img.resize((width, round(img.height * width / img.width)), Image.LANCZOS)
-    img.quantize(colors=192, method=Image.Quantize.MEDIANCUT).save(dst, optimize=True)
+    # Octree keeps rare hues (thin reference lines, markers); median cut turned them grey.
+    img.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(dst, optimize=True)
     print(f"{dst} ({dst.stat().st_size // 1024} kB)")
 
 
@@ -105,6 +107,13 @@ def main() -> int:
     from quadadapt.results.view import write_comparison
 
     comparison = write_comparison([adaptive, fixed], tmp / "comparison.rrd")
+    sweep_dir = runs / "sweep-small"
+    if not (sweep_dir / "results.csv").is_file():
+        from quadadapt.campaign.sweep import Sweep, run_sweep
+
+        print(f"flying the small sweep -> {sweep_dir}", flush=True)
+        run_sweep(Sweep(REPO / "sweeps" / "small.yaml"), sweep_dir)
+    with_sweep = write_comparison([adaptive, sweep_dir], tmp / "comparison_sweep.rrd")
     want = lambda name: not args.only or name in args.only  # noqa: E731
     shooter = Shooter(args.port, tmp)
     try:
@@ -126,6 +135,15 @@ def main() -> int:
             shooter.shot("compare_two_runs", 29.9, 1400, out)
     finally:
         shooter.quit()
+    if want("compare_sweep_flights"):
+        # A fresh viewer: one that showed a comparison keeps that layout for the application id.
+        shooter = Shooter(args.port + 1, tmp)
+        try:
+            shooter.open(with_sweep)
+            time.sleep(6.0)
+            shooter.shot("compare_sweep_flights", 29.9, 1400, out)
+        finally:
+            shooter.quit()
     return 0
 
 

@@ -234,7 +234,7 @@ def test_viewer_servers_bind_to_loopback():
     cmd = viewer_command(["x.rrd"], serve=True)
     assert cmd[cmd.index("--bind") + 1] == "127.0.0.1" and "--serve-web" in cmd
     native = viewer_command(["x.rrd"], serve=False)
-    assert native[native.index("--bind") + 1] == "127.0.0.1" and "--serve-web" not in native
+    assert native[native.index("--bind") + 1] == "127.0.0.1" and "--serve-web" not in native and "--new" in native
 
 
 def test_steady_range_leaves_out_the_transient():

@@ -26,6 +26,7 @@ THRUST_RGB = (255, 200, 0)
 # Runs of a comparison: one hue per run, reused cyclically.
 RUN_RGB = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
            (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+RUN_HUE_NAMES = ("blue", "orange", "green", "red", "purple", "brown", "pink", "grey", "olive", "cyan")
 
 
 def lighter(rgb: tuple[int, int, int], amount: float = 0.5) -> tuple[int, int, int]:

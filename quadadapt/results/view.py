@@ -51,13 +51,34 @@ class Run:
         return float(self.summary.get("sim_time_s") or 0.0)
 
 
+MAX_SWEEP_FLIGHTS = 40
+MAX_LEGEND_RUNS = 4
+
+
+def expand_run_dirs(run_dirs: list[str | Path]) -> tuple[list[Path], list[str]]:
+    """Run folders, with a sweep's output folder (``DIR/flights/NNNNN``) standing for its
+    first :data:`MAX_SWEEP_FLIGHTS` flights; returns the folders and notes on what was left out."""
+    folders, notes = [], []
+    for d in map(Path, run_dirs):
+        flights = d / "flights"
+        if not (d / SUMMARY).is_file() and flights.is_dir():
+            found = sorted(f for f in flights.iterdir() if (f / SUMMARY).is_file())
+            if len(found) > MAX_SWEEP_FLIGHTS:
+                notes.append(f"{d}: showing the first {MAX_SWEEP_FLIGHTS} of {len(found)} flights (name flight folders to pick others)")
+            folders += found[:MAX_SWEEP_FLIGHTS]
+        else:
+            folders.append(d)
+    return folders, notes
+
+
 def load_runs(run_dirs: list[str | Path]) -> list[Run]:
-    """Run folders with unique labels (the folder name, or parent/name where names repeat)."""
+    """Run folders with unique labels (the folder name, or parent/name where names repeat); a
+    sweep's output folder stands for its flights."""
     from quadadapt.results.recording import recording_id
 
     if not run_dirs:
         raise QuadadaptError("view: give at least one run folder")
-    folders = [Path(d) for d in run_dirs]
+    folders, _ = expand_run_dirs(run_dirs)
     for f in folders:
         if not (f / SUMMARY).is_file():
             raise QuadadaptError(f"{f}: not a run folder (no {SUMMARY})")
@@ -140,15 +161,19 @@ def write_comparison(run_dirs: list[str | Path], path: str | Path, include_trans
                  f"{run.label}: |pd − p| (m)", rgb)
             line("compare/rate_error", f"compare/rate_error/{run.slug}", log["t_s"], np.linalg.norm(log["e_rad_s"], axis=1), f"{run.label}: |e| (rad/s)", rgb)
 
+    # Beyond a few runs a legend would cover the plot: the Runs table names each run's hue instead.
+    legend = len(runs) <= MAX_LEGEND_RUNS
+
     def view(origin: str, rows: int = 3) -> rrb.TimeSeriesView:
         data = plots.get(origin, [])
         raw = _union([style.steady_range(t, [v], include_transient or len(t) < 2, pad=0.0) for t, v in data])
         y = None if raw is None else style.steady_range(np.zeros(2), [np.array(raw)], True)  # padded once, on the union
         corner = "RightTop"
-        y = style.room_for_legend(y, data, len(data), plot_px=style.plot_height_px(rows))  # room on the right for the legend
+        if legend:
+            y = style.room_for_legend(y, data, len(data), plot_px=style.plot_height_px(rows))  # room on the right for the legend
         return rrb.TimeSeriesView(name=titles[origin], origin=origin,
                                   axis_y=rrb.ScalarAxis(range=y, zoom_lock=False) if y is not None else None,
-                                  plot_legend=rrb.PlotLegend(corner=getattr(rrb.components.Corner2D, corner), visible=True))
+                                  plot_legend=rrb.PlotLegend(corner=getattr(rrb.components.Corner2D, corner), visible=legend))
 
     tabs = [rrb.Vertical(*(view(f"compare/inertia/{ix}") for ix in INERTIA), name="Inertia"),
             rrb.Vertical(*(view(f"compare/w1/{a}") for a in AXES), name="Ŵ1")]
@@ -190,14 +215,17 @@ def write_comparison(run_dirs: list[str | Path], path: str | Path, include_trans
 
 
 def runs_markdown(runs: list[Run]) -> str:
-    lines = ["| run | scenario · variant · seed | status | verdict | final error Ix / Iy / Iz (%) | shown |", "|---|---|---|---|---|---|"]
-    for r in runs:
+    lines = ["| run | hue | scenario · variant · seed | status | verdict | final error Ix / Iy / Iz (%) | shown |", "|---|---|---|---|---|---|---|"]
+    for k, r in enumerate(runs):
         s = r.summary
         err = " / ".join(f"{e:+.2f}" for e in s["inertia_error_pct"])
-        shown = "full log" if r.log is not None else "summary only (no flight.npz): final estimates as markers"
+        shown = "full log" if r.log is not None else "summary only"
         verdict = "pass" if s.get("expectations_passed") else "**FAIL**"
-        lines.append(f"| {r.label} | {s['scenario']} · {s['variant']} · seed {s.get('seed', '?')} | {s['status']} | {verdict} | {err} | {shown} |")
-    lines += ["", "Folders: " + ", ".join(f"`{r.folder}`" for r in runs)]
+        hue = style.RUN_HUE_NAMES[k % len(style.RUN_HUE_NAMES)]
+        lines.append(f"| {r.label} | {hue} | {s['scenario']} · {s['variant']} · seed {s.get('seed', '?')} | {s['status']} | {verdict} | {err} | {shown} |")
+    lines += ["", "*summary only*: a sweep flight without flight.npz, shown by its final estimates (one marker each, at the end "
+              "of its flight) and its true values (lighter lines).", "",
+              "Folders: " + ", ".join(f"`{r.folder}`" for r in runs)]
     return "\n".join(lines)
 
 
@@ -213,10 +241,14 @@ def has_display() -> bool:
 
 
 def viewer_command(files: list[str], serve: bool, bind: str = "127.0.0.1", web_port: int = 9090, grpc_port: int = 9876) -> list[str]:
-    """The rerun command line: a native viewer, or a web viewer served on ``bind``."""
-    cmd = [rerun_executable(), "--bind", bind, "--port", str(grpc_port)]
+    """The rerun command line: a native viewer, or a web viewer served on ``bind``. A native
+    viewer is always a new one (``--new``): a viewer already running holds the layout of the
+    application id it showed first (with that run's y ranges) and would apply it to these files."""
+    cmd = [rerun_executable(), "--bind", bind]
     if serve:
-        cmd += ["--serve-web", "--web-viewer-port", str(web_port)]
+        cmd += ["--port", str(grpc_port), "--serve-web", "--web-viewer-port", str(web_port)]
+    else:
+        cmd += ["--new"]
     return cmd + list(files)
 
 
@@ -264,7 +296,7 @@ def run_blueprint_file(run_dir: str | Path, path: str | Path, include_transient:
 def view_files(run_dirs: list[str], out: str | Path, include_transient: bool) -> list[str]:
     """What to open: one run's recording (with a recomputed layout when asked), or the
     comparison of several written to ``out``."""
-    runs = [Path(d) for d in run_dirs]
+    runs, _ = expand_run_dirs(run_dirs)
     for r in runs:
         if not (r / SUMMARY).is_file():
             raise QuadadaptError(f"{r}: not a run folder (no {SUMMARY})")
