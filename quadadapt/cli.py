@@ -27,6 +27,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quadadapt.scenario import load_scenario
     from quadadapt.results.summary import format_table
 
+    if Path(args.scenario).is_dir():
+        hint = " (a run folder: open it with quadadapt view)" if (Path(args.scenario) / "summary.json").is_file() else ""
+        raise QuadadaptError(f"{args.scenario}: a folder, not a scenario file{hint}")
     scenario = load_scenario(find_scenario(args.scenario))
     for warning in scenario.stability_warnings():
         print(f"warning: {warning}", file=sys.stderr)
@@ -55,7 +58,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from quadadapt.results.view import open_viewer
 
         # A spawned window stays open (the user closes it); a server stops with this command.
-        open_viewer([recording], serve=args.serve, keep_serving=args.spawn or args.keep_serving)
+        try:
+            open_viewer([recording], serve=args.serve, keep_serving=args.spawn or args.keep_serving)
+        except QuadadaptError as exc:  # the flight is done and written: its verdict stands
+            print(f"warning: {exc}", file=sys.stderr)
     return EXIT_OK if passed else EXIT_FAILED
 
 

@@ -47,7 +47,7 @@ def _static_strings(path, store=None, column_suffix=":names"):
     return found
 
 
-def test_two_recordings_differ_and_the_comparison_names_both(two_runs, tmp_path):
+def test_two_recordings_differ_and_the_comparison_names_both(two_runs, tmp_path, capsys):
     """Acceptance: two runs of one scenario get different recording ids (so a viewer never merges
     them), the same application id and a name with scenario, variant and seed; the comparison
     layout plots each estimate of both runs, named by run, and says what a sweep flight shows."""
@@ -86,6 +86,11 @@ def test_two_recordings_differ_and_the_comparison_names_both(two_runs, tmp_path)
     docs = _static_strings(rrd, column_suffix="TextDocument:text")["/compare/runs"][0]
     assert "adaptive" in docs and "baseline" in docs and "summary only" in docs
     assert reader.recordings()[0].recording_id not in {s.recording_id for s in stores}
+    # The command: a table of what is shown, and the comparison written with --save.
+    assert main(["view", str(a), str(b), str(sweep_flight), "--save", str(tmp_path / "cli.rrd")]) == 0
+    printed = capsys.readouterr().out
+    assert "adaptive" in printed and "baseline" in printed and "summary only" in printed
+    assert (tmp_path / "cli.rrd").is_file()
 
 
 def test_recording_carries_scenario_summary_and_scaled_thrust(two_runs):
