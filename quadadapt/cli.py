@@ -27,10 +27,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quadadapt.scenario import load_scenario
     from quadadapt.results.summary import format_table
 
-    if Path(args.scenario).is_dir():
+    try:
+        scenario = load_scenario(find_scenario(args.scenario))
+    except QuadadaptError:
+        if not Path(args.scenario).is_dir():
+            raise
         hint = " (a run folder: open it with quadadapt view)" if (Path(args.scenario) / "summary.json").is_file() else ""
-        raise QuadadaptError(f"{args.scenario}: a folder, not a scenario file{hint}")
-    scenario = load_scenario(find_scenario(args.scenario))
+        raise QuadadaptError(f"{args.scenario}: a folder, not a scenario file{hint}") from None
     for warning in scenario.stability_warnings():
         print(f"warning: {warning}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("runs") / scenario.name
