@@ -77,8 +77,13 @@ def test_shipped_scenarios_load_to_the_values_of_the_old_parser(path):
     before, after = old.load_scenario(path), load_scenario(path)
     plain = to_plain(after)
     assert plain.pop("sensors") == {"type": "identity"} and plain.pop("estimators") == []  # the new, default sections
+    # New controller keys, at their defaults: the paper's law as before.
+    controller = plain["controller"]
+    assert controller.pop("robust") == {"sigma_1_s": 0.0, "e_mod_gain": 0.0, "dead_zone_rad_s": 0.0}
+    assert controller.pop("estimator") == "paper" and controller["projection"].pop("consistent") is False
     assert plain == old.to_plain(before)
-    assert dump_scenario(after).startswith(old.dump_scenario(before))
+    for line in old.dump_scenario(before).splitlines():
+        assert line in dump_scenario(after).splitlines()
     for method in ("nominal", "perturbation", "rotor_params", "stability_warnings"):
         assert repr(getattr(after, method)()) == repr(getattr(before, method)())  # classes of two packages
     assert (after.control_dt_s, after.steps_per_control, after.controls_per_log) == (
@@ -126,7 +131,7 @@ BAD_SCENARIOS = {
     "yaml_1_1_float": ("simulation: {timestep_s: 1e-4}\n", "write 1.0e-4"),
     "estimator_typo": ("estimators:\n  - {type: paper}\n  - {type: paper, name: b, gama1: 3}\n",
                        "estimators[1].gama1: unknown key; did you mean 'gamma1'?"),
-    "estimator_type": ("estimators:\n  - {type: papr}\n", "estimators[0].type: must be one of ['paper'], got 'papr' (did you mean 'paper'?)"),
+    "estimator_type": ("estimators:\n  - {type: papr}\n", "estimators[0].type: must be one of ['paper', 'rls', 'iv', 'composite', 'concurrent', 'drem'], got 'papr' (did you mean 'paper'?)"),
     "estimator_no_type": ("estimators:\n  - {name: x}\n", "estimators[0].type: missing"),
     "estimator_names": ("estimators:\n  - {type: paper}\n  - {type: paper}\n", "estimators[1].name: 'paper' is already the name of estimators[0]"),
     "estimator_bound": ("estimators:\n  - {type: paper, gamma2: 0}\n", "estimators[0].gamma2: must be > 0, got 0.0"),
