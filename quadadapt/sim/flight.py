@@ -74,14 +74,18 @@ def estimator_answers(control, shadows, j: int = 0) -> dict[str, dict]:
     from quadadapt.estimators.base import as_rows
     from quadadapt.sim.recorder import shadow_column
 
+    def row(values) -> np.ndarray:
+        rows = as_rows(values)  # one row when every flight of a batch holds the same value
+        return rows[j if rows.shape[0] > 1 else 0].copy()
+
     out = {}
     for est, role in [(control, "control"), *((s, "shadow") for s in shadows)]:
         entry = {"role": role, "log_column": "w2_hat_kg_m2" if role == "control" else shadow_column(est.name),
-                 "inertia_kg_m2": as_rows(est.inertia_kg_m2)[j].copy()}
+                 "inertia_kg_m2": row(est.inertia_kg_m2)}
         for key, method in (("ci95_kg_m2", est.ci95_kg_m2), ("products_kg_m2", est.products_kg_m2),
                             ("torque_bias_nm", est.torque_bias_nm)):
             value = method()
-            entry[key] = None if value is None else as_rows(value)[j].copy()
+            entry[key] = None if value is None else row(value)
         out[est.name] = entry
     return out
 
