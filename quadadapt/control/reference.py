@@ -100,3 +100,49 @@ class Trajectory:
             raise ValueError(f"trajectory.type: unknown {self.type!r}")
         yaw, yaw_rate = self.yaw(t)
         return Reference(pos, vel, acc, yaw, yaw_rate)
+
+    def sample_rows(self, times_s: np.ndarray) -> np.ndarray:
+        """Rows ``(t, pos (3), vel (3), acc (3), yaw)`` for many times at once (the compiled path
+        samples a block of control periods ahead). The same operations as :meth:`__call__`, element
+        by element (math where it uses math, numpy where it uses numpy), so every row equals the
+        sample ``self(t)`` bit for bit (tested)."""
+        t = np.asarray(times_s, dtype=float)
+        n = len(t)
+        out = np.zeros((n, 11))
+        out[:, 0] = t
+        c = np.asarray(self.center_m, dtype=float)
+        if self.type == "hover":
+            out[:, 1:4] = c
+        elif self.type == "step":
+            out[:, 1:4] = c
+            after = t >= self.step_time_s
+            out[after, 1:4] = c + np.asarray(self.step_m)
+        elif self.type in ("circle", "helix"):
+            w = 2.0 * math.pi / self.period_s
+            r = self.radius_m
+            climb = self.climb_rate_m_s if self.type == "helix" else 0.0
+            cw = np.array([math.cos(w * x) for x in t.tolist()])
+            sw = np.array([math.sin(w * x) for x in t.tolist()])
+            out[:, 1] = c[0] + r * cw
+            out[:, 2] = c[1] + r * sw
+            out[:, 3] = c[2] + climb * t
+            out[:, 4] = -r * w * sw
+            out[:, 5] = r * w * cw
+            out[:, 6] = climb
+            out[:, 7] = -r * w * w * cw
+            out[:, 8] = -r * w * w * sw
+        elif self.type in ("lissajous", "figure8"):
+            amp = np.asarray(self.amplitude_m, dtype=float)
+            if self.type == "figure8":
+                w = 2.0 * math.pi / self.period_s * np.array([1.0, 2.0, 1.0])
+                arg = w * t[:, None]
+            else:
+                w = 2.0 * math.pi * np.asarray(self.frequency_hz, dtype=float)
+                arg = w * t[:, None] + np.asarray(self.phase_rad, dtype=float)
+            out[:, 1:4] = c + amp * np.sin(arg)
+            out[:, 4:7] = amp * w * np.cos(arg)
+            out[:, 7:10] = -amp * w * w * np.sin(arg)
+        else:
+            raise ValueError(f"trajectory.type: unknown {self.type!r}")
+        out[:, 10] = [self.yaw(x)[0] for x in t.tolist()]
+        return out

@@ -29,6 +29,8 @@ from quadadapt.control.xp import ARRAY
 from quadadapt.errors import ScenarioError
 from quadadapt.plant.vehicle import BODY, GroundTruth, Vehicle
 from quadadapt.scenario import Scenario, to_plain
+from quadadapt.sim import compiled
+from quadadapt.sim.compiled import run as compiled_run
 from quadadapt.sim.flight import FlightResult
 from quadadapt.sim.loop import ControlLoop
 from quadadapt.sim.monitor import divergence_reason, suspects
@@ -84,9 +86,12 @@ def _first_difference(a, b, prefix: str = "") -> str:
 class BatchFlight:
     """Fly a list of compatible scenarios together on one ``mujoco.batch.Batch``."""
 
-    def __init__(self, scenarios: list[Scenario], nthread: int = 1, full_log: bool = False) -> None:
+    def __init__(self, scenarios: list[Scenario], nthread: int = 1, full_log: bool = False,
+                 path: str | None = None) -> None:
         """``nthread``: threads of the batch (results are bit-identical at any count);
-        ``full_log``: log every column a single flight logs (default: what summaries need)."""
+        ``full_log``: log every column a single flight logs (default: what summaries need);
+        ``path``: ``auto`` / ``python`` / ``compiled`` (:mod:`quadadapt.sim.compiled`)."""
+        self.path_requested = path
         if not scenarios:
             raise ScenarioError("sweep: no flights")
         check_batchable(scenarios)
@@ -97,7 +102,8 @@ class BatchFlight:
         n = self.n = len(scenarios)
         base = scenarios[0]
         self.base_vehicle = build.build_vehicle(base)
-        model = self.base_vehicle.model
+        # One userdata slot: where the compiled path keeps each simulation's index (no physics).
+        model = compiled_run.with_userdata(self.base_vehicle)
         self.batch = mujoco.batch.Batch(model, n, nthread)
         nominal = base.nominal()
         n = self.n
@@ -158,6 +164,13 @@ class BatchFlight:
 
     def run(self, progress: Callable[[int], None] | None = None) -> list[FlightResult]:
         """Fly all flights; ``progress(k)`` is called every 100 control periods."""
+        # --- compiled fast path hook (quadadapt.sim.compiled): same numbers, tested to 1e-12.
+        self.path = compiled.choose(self.path_requested, compiled_run.unsupported(
+            self.law, self.estimator, self.loop, self.recorder, self.optional_stages()))
+        if self.path == "compiled":
+            start = time.perf_counter()
+            out = compiled_run.fly_batch(self, progress)
+            return self._results(out["reasons"], out["at"], out["updates"], time.perf_counter() - start)
         b, n = self.batch, self.n
         base = self.scenarios[0]
         sim = base.simulation
@@ -213,7 +226,17 @@ class BatchFlight:
                         reasons[i], at[i], active[i] = reason, t_end, False
                 if progress is not None and k % 100 == 0:
                     progress(k)
-        wall = time.perf_counter() - start
+        return self._results(reasons, at, updates, time.perf_counter() - start)
+
+    def optional_stages(self) -> dict[str, object]:
+        """The batch's optional stages by name (None: absent); see Flight.optional_stages."""
+        return {name: getattr(self, name, None) for name in ("sensors", "wind", "events", "disturbances")}
+
+    def _results(self, reasons: list[str | None], at: np.ndarray, updates: np.ndarray, wall: float) -> list[FlightResult]:
+        b, n = self.batch, self.n
+        q0 = self.base_vehicle.qpos_adr
+        steps = self.scenarios[0].steps_per_control
+        clock, qpos = b.bind("time"), b.bind("qpos")
         results = []
         w1_f = np.array(np.broadcast_arrays(*self.estimator.w1, np.zeros(n))[:3]).T
         w2_f = np.array(np.broadcast_arrays(*self.estimator.inertia_kg_m2, np.zeros(n))[:3]).T

@@ -27,6 +27,8 @@ from quadadapt.config import build
 from quadadapt.control.xp import FLOAT
 from quadadapt.plant.vehicle import Vehicle
 from quadadapt.scenario import Scenario
+from quadadapt.sim import compiled
+from quadadapt.sim.compiled import run as compiled_run
 from quadadapt.sim.loop import ControlLoop
 from quadadapt.sim.monitor import divergence_reason
 from quadadapt.sim.recorder import LOG_COLUMNS, Recorder  # noqa: F401  (LOG_COLUMNS: public)
@@ -68,8 +70,11 @@ class FlightResult:
 class Flight:
     """Build everything a scenario describes; :meth:`run` flies it once."""
 
-    def __init__(self, scenario: Scenario, rng: np.random.Generator | None = None) -> None:
+    def __init__(self, scenario: Scenario, rng: np.random.Generator | None = None, path: str | None = None) -> None:
+        """``path``: ``auto`` (default: ``$QUADADAPT_PATH``, else auto), ``python`` or
+        ``compiled`` (:mod:`quadadapt.sim.compiled`)."""
         self.scenario = scenario
+        self.path_requested = path
         self.rng = rng if rng is not None else np.random.default_rng(scenario.seed)
         self.vehicle = build.build_vehicle(scenario)
         self.model = self.vehicle.model
@@ -152,11 +157,28 @@ class Flight:
             self._bad_qacc.number > 0,
         )
 
+    # ------------------------------------------------------------------ compiled path hook
+    def optional_stages(self) -> dict[str, object]:
+        """The flight's optional stages by name (None: absent). The compiled path implements none
+        of them: a flight that has one flies the Python path. Add new stages here."""
+        return {name: getattr(self, name, None) for name in ("sensors", "wind", "events", "disturbances")}
+
+    def choose_path(self) -> str:
+        """'compiled' or 'python' for this flight as it is now (see :mod:`quadadapt.sim.compiled`)."""
+        why = compiled_run.unsupported(self.law, self.estimator, self.loop, self.recorder, self.optional_stages())
+        if why is None and type(self).__call__ is not Flight.__call__:
+            why = "a modified control callback"
+        return compiled.choose(self.path_requested, why)
+
     def run(self, progress: Callable[[float], None] | None = None) -> FlightResult:
         """Fly the scenario to its duration or until it diverges."""
+        self.path = self.choose_path()
+        start = time.perf_counter()
+        if self.path == "compiled":  # same numbers as the loop below (tested to 1e-12)
+            reason, at = compiled_run.fly_single(self, progress)
+            return self._result(reason, at, time.perf_counter() - start)
         model, data = self.model, self.data
         reason, at = None, None
-        start = time.perf_counter()
         with control_callback(self):
             for k in range(self.n_updates):
                 self._armed = True
@@ -169,8 +191,10 @@ class Flight:
                     break
                 if progress is not None and k % self._progress_every == 0:
                     progress(data.time)
-        wall = time.perf_counter() - start
-        q0 = self._q0
+        return self._result(reason, at, time.perf_counter() - start)
+
+    def _result(self, reason: str | None, at: float | None, wall: float) -> FlightResult:
+        data, q0 = self.data, self._q0
         final_error = float(np.linalg.norm(self.trajectory(data.time).pos_m - data.qpos[q0:q0 + 3]))
         return FlightResult(
             scenario=self.scenario,

@@ -169,6 +169,34 @@ class Recorder:
                 self.n_logged[active] += 1
         self._row += 1
 
+    def append_rows(self, j: int, rows: np.ndarray, layout: dict[str, int]) -> None:
+        """Append logged samples of flight j computed elsewhere (the compiled path): ``rows``
+        (m, sum of widths) with the columns of ``layout`` (name → width) in its order; this
+        recorder keeps the columns it logs."""
+        m = len(rows)
+        if m == 0:
+            return
+        starts, at = {}, 0
+        for name, width in layout.items():
+            starts[name] = at
+            at += width
+        idx = [starts[name] + w for name, width in self.columns.items() for w in range(width)]
+        selected = rows[:, idx]
+        first = int(self.n_logged if self.scalar else self.n_logged[j])
+        done = 0
+        while done < m:
+            block, row = divmod(first + done, BLOCK_SAMPLES)
+            while len(self._blocks) <= block:
+                self._new_block()
+            take = min(m - done, BLOCK_SAMPLES - row)
+            self._blocks[block][row:row + take, j, :] = selected[done:done + take]
+            done += take
+        if self.scalar:
+            self.n_logged += m
+            self._row = self.n_logged - (len(self._blocks) - 1) * BLOCK_SAMPLES
+        else:
+            self.n_logged[j] += m
+
     def flight_log(self, j: int) -> dict[str, np.ndarray]:
         """The log of flight j, as (samples, width) columns (scalars as (samples,))."""
         count = int(self.n_logged if self.scalar else self.n_logged[j])
