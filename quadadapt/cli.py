@@ -7,6 +7,7 @@ Exit codes: 0 the scenario's expectations hold (or every file is valid), 1 they 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import subprocess
@@ -16,6 +17,28 @@ from pathlib import Path
 from quadadapt.errors import QuadadaptError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0 (``--duration 0`` is bad input: one line, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """argparse type: a whole number >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
 
 
 class _Parser(argparse.ArgumentParser):
@@ -92,7 +115,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     paths = args.scenarios or [str(p) for p in shipped_scenarios().values()]
     scenarios = [load_scenario(find_scenario(p)) for p in paths]
-    report = run_bench(scenarios, args.duration)
+    report = run_bench(scenarios, args.duration, args.rounds, args.path, args.sweep, args.flights, args.sweep_duration)
     print(format_bench(report))
     write_bench(report, args.json)
     print(f"written: {args.json}")
@@ -118,9 +141,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             if cluster is not None:
                 cluster.close()
     print(f"{info['flights']} flights in {info['wall_time_s']:.1f} s wall; statuses {info['statuses']}")
-    print(f"throughput {info['sim_steps_per_s'] / 1e6:.3f} M sim-steps/s; engine batch alone "
-          f"{info['engine_sim_steps_per_s'] / 1e6:.3f} M sim-steps/s ({info['engine_sim_steps_per_s_one_call_per_control_period'] / 1e6:.3f} "
-          f"stepped one control period per call); fraction {100 * info['fraction_of_engine_throughput']:.0f} %, "
+    print(f"throughput {info['sim_steps_per_s'] / 1e6:.3f} M sim-steps/s ({info['control_path']} control path); "
+          f"engine batch alone {info['engine_sim_steps_per_s'] / 1e6:.3f} M sim-steps/s, measured beside each chunk; "
+          f"fraction {100 * info['fraction_of_engine_throughput']:.0f} % (median over chunks), "
           f"{info['threads']} batch thread(s)")
     for i in args.full_logs:
         if not 0 <= i < len(sweep.flights):
@@ -189,7 +212,14 @@ def build_parser() -> argparse.ArgumentParser:
     figures.set_defaults(func=_cmd_figures)
     bench = sub.add_parser("bench", help="closed-loop cost against plain MuJoCo stepping")
     bench.add_argument("scenarios", nargs="*", help="scenario files (default: every shipped scenario)")
-    bench.add_argument("--duration", type=float, help="fly each for this many seconds instead of its own duration")
+    bench.add_argument("--duration", type=positive_float, help="fly each for this many seconds instead of its own duration")
+    bench.add_argument("--rounds", type=positive_int, default=3,
+                       help="interleaved rounds of floor and flights (default 3); medians and spreads are over these")
+    bench.add_argument("--path", choices=("both", "python", "compiled"), default="both",
+                       help="which control path(s) to measure (default both)")
+    bench.add_argument("--sweep", help="also measure a chunk of this sweep on mujoco.batch against the engine alone")
+    bench.add_argument("--flights", type=positive_int, help="flights of --sweep to fly (default: its chunk size)")
+    bench.add_argument("--sweep-duration", type=positive_float, help="fly the sweep's flights for this many seconds")
     bench.add_argument("--json", default="bench.json", help="where to write the numbers (default bench.json)")
     bench.set_defaults(func=_cmd_bench)
     sweep = sub.add_parser("sweep", help="a campaign of flights on mujoco.batch, locally or on Dask")

@@ -38,8 +38,11 @@ def _scenario(**overrides):
 
 @pytest.mark.parametrize("integrator,calls_per_step", [("euler", 1), ("implicitfast", 1), ("rk4", 4)])
 def test_exactly_one_controller_update_per_control_period(integrator, calls_per_step):
-    """Acceptance 2: the callback fires once per physics step (four times with RK4), but the
-    controller updates once per control period, at the period's start, on the true state."""
+    """Acceptance 2: the controller updates once per control period, at the period's start, on the
+    true state. The Python callback is installed for the period's first invocation only and
+    clears itself after the update, so the period's other invocations (every physics step, four
+    per step with RK4) cost no Python dispatch: one call per period. (The compiled path counts
+    MuJoCo's invocations instead, calls_per_step per step: tests/test_compiled.py.)"""
     scenario = _scenario(simulation={"integrator": integrator, "duration_s": 0.2})
     flight = Flight(scenario)
     update_times, callback_calls = [], [0]
@@ -70,7 +73,8 @@ def test_exactly_one_controller_update_per_control_period(integrator, calls_per_
     np.testing.assert_allclose(update_times, np.arange(n_periods) * 1e-3, atol=1e-12)
     steps = n_periods * scenario.steps_per_control
     assert result.physics_steps == steps
-    assert callback_calls[0] == steps * calls_per_step
+    assert callback_calls[0] == n_periods
+    assert flight.path == "python"  # a patched law is not what the compiled path implements
 
 
 CONFIGURATIONS = [

@@ -148,12 +148,36 @@ def test_sweep_command_end_to_end(tmp_path, capsys):
 
 
 def test_bench_prints_ratios(tmp_path, capsys):
-    assert main(["bench", str(SCENARIOS / "hover.yaml"), "--duration", "0.5", "--json", str(tmp_path / "b.json")]) == 0
+    assert main(["bench", str(SCENARIOS / "hover.yaml"), "--duration", "0.5", "--rounds", "2",
+                 "--json", str(tmp_path / "b.json")]) == 0
     out = capsys.readouterr().out
-    assert "(b)/(a)" in out and "hover" in out
-    row = json.loads((tmp_path / "b.json").read_text())["results"][0]
-    assert row["ratio_closed_loop_to_floor"] > 0 and row["real_time_factor"] > 0
-    assert row["physics_steps"] == 1000
+    assert "wall ratio" in out and "CPU ratio" in out and "hover" in out
+    report = json.loads((tmp_path / "b.json").read_text())
+    row = report["results"][0]
+    assert row["physics_steps"] == 1000 and row["rounds"] == 2
+    for path in report["paths"]:
+        assert row[path]["ratio_wall"]["median"] > 0 and row[path]["real_time_factor"] > 0
+        assert row[path]["ratio_wall"]["min"] <= row[path]["ratio_wall"]["median"] <= row[path]["ratio_wall"]["max"]
+
+
+@pytest.mark.parametrize("bad", [["--duration", "0"], ["--duration", "-1"], ["--duration", "nan"], ["--rounds", "0"],
+                                 ["--flights", "x"]])
+def test_bench_rejects_bad_values_in_one_line(bad, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["bench", str(SCENARIOS / "hover.yaml"), *bad])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and len(err.strip().splitlines()) == 1
+
+
+def test_bench_sweep_fraction_against_an_interleaved_engine(tmp_path, tiny, capsys):
+    path = tmp_path / "tiny.yaml"
+    path.write_text(SMALL)
+    assert main(["bench", str(SCENARIOS / "hover.yaml"), "--duration", "0.2", "--rounds", "1", "--sweep", str(path),
+                 "--sweep-duration", "0.2", "--json", str(tmp_path / "b.json")]) == 0
+    sweep = json.loads((tmp_path / "b.json").read_text())["sweep"]
+    for p in json.loads((tmp_path / "b.json").read_text())["paths"]:
+        assert 0 < sweep[p]["fraction_wall"]["median"]
 
 
 @pytest.mark.slow

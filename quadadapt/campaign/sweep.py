@@ -185,18 +185,27 @@ class Sweep:
         return [ids[i : i + self.chunk_size] for i in range(0, len(ids), self.chunk_size)]
 
 
-def run_chunk(flights: list[dict], threads: int = 1) -> dict[str, Any]:
+def run_chunk(flights: list[dict], threads: int = 1, measure_engine: bool = False) -> dict[str, Any]:
     """Fly one chunk of raw scenarios as one batch; returns their summaries and counts. Runs in
-    this process or on a Dask worker: it takes and returns plain data."""
+    this process or on a Dask worker: it takes and returns plain data. ``measure_engine``: right
+    after the chunk, in the same process and conditions, time the engine alone on a chunk of the
+    same size (an eighth of the flights' steps, at least 1000) for the chunk's fraction."""
     from quadadapt.sim.batch import BatchFlight
     from quadadapt.results.summary import build_summary
 
     scenarios = [parse_scenario(f, source=f["name"]) for f in flights]
     start = time.perf_counter()
-    results = BatchFlight(scenarios, nthread=threads).run()
+    flight = BatchFlight(scenarios, nthread=threads)
+    results = flight.run()
     wall = time.perf_counter() - start
     summaries = [build_summary(r) for r in results]
-    return {"summaries": summaries, "wall_s": wall, "physics_steps": int(sum(r.physics_steps for r in results))}
+    steps = int(sum(r.physics_steps for r in results))
+    out = {"summaries": summaries, "wall_s": wall, "physics_steps": steps, "path": flight.path}
+    if measure_engine:
+        per_flight = max(r.physics_steps for r in results)
+        nstep = max(1, min(per_flight, max(1000, per_flight // 8)))
+        out["engine_sim_steps_per_s"] = engine_batch_rate(flights[0], len(flights), nstep, threads)
+    return out
 
 
 def engine_batch_rate(flight: dict, nsim: int, nstep: int, threads: int = 1, steps_per_call: int | None = None) -> float:
@@ -272,13 +281,14 @@ def run_sweep(
     done = 0
     report: Callable[[int], None] = (lambda n: _progress_bar(n, total, started)) if progress else (lambda n: None)
     payloads = [[sweep.flights[i] for i in ids] for ids in chunks]
-    chunk_walls, steps = [], 0
+    chunk_walls, steps, fractions, engine_rates, paths = [], 0, [], [], set()
     if client is None:
-        completed = ((ids, run_chunk(payload, sweep.threads)) for ids, payload in zip(chunks, payloads))
+        completed = ((ids, run_chunk(payload, sweep.threads, measure_engine)) for ids, payload in zip(chunks, payloads))
     else:
         from distributed import as_completed
 
-        futures = client.map(run_chunk, payloads, [sweep.threads] * len(payloads), pure=False, retries=3)
+        futures = client.map(run_chunk, payloads, [sweep.threads] * len(payloads), [measure_engine] * len(payloads),
+                             pure=False, retries=3)
         where = {f.key: ids for f, ids in zip(futures, chunks)}
         completed = ((where[f.key], f.result()) for f in as_completed(futures))
     for ids, result in completed:
@@ -286,6 +296,10 @@ def run_sweep(
             summaries[i] = s
         chunk_walls.append(result["wall_s"])
         steps += result["physics_steps"]
+        paths.add(result["path"])
+        if "engine_sim_steps_per_s" in result:  # measured beside this chunk, on its worker
+            engine_rates.append(result["engine_sim_steps_per_s"])
+            fractions.append(result["physics_steps"] / result["wall_s"] / result["engine_sim_steps_per_s"])
         done += len(ids)
         report(done)
     flying_wall = time.perf_counter() - started
@@ -318,17 +332,15 @@ def run_sweep(
         "sim_steps_per_s": steps / max(sum(chunk_walls), 1e-12),
         "statuses": {k: sum(1 for s in summaries if s["status"] == k) for k in ("ok", "expectations-failed", "diverged")},
         "distributed": client is not None,
+        "control_path": "/".join(sorted(paths)),
+        "threads": sweep.threads,
     }
     if measure_engine:
-        nsim = min(sweep.chunk_size, total)
-        nstep = max(1, min(1000, steps // max(total, 1)))
-        per_period = sweep.scenarios[0].steps_per_control
-        rate = engine_batch_rate(sweep.flights[0], nsim, nstep, sweep.threads)
-        rate_per_period = engine_batch_rate(sweep.flights[0], nsim, nstep, sweep.threads, per_period)
-        info["threads"] = sweep.threads
-        info["engine_sim_steps_per_s"] = rate
-        info["engine_sim_steps_per_s_one_call_per_control_period"] = rate_per_period
-        info["fraction_of_engine_throughput"] = info["sim_steps_per_s"] / rate
+        # Each chunk's throughput against the engine alone measured right after it, in the same
+        # process (interleaved, so load changes move both); the median over the chunks.
+        info["engine_sim_steps_per_s"] = float(np.median(engine_rates))
+        info["fraction_of_engine_throughput"] = float(np.median(fractions))
+        info["fraction_per_chunk"] = fractions
     (out / "sweep.json").write_text(json.dumps(info, indent=2) + "\n")
     return info
 

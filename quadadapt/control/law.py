@@ -103,6 +103,11 @@ class SecondOrderFilter:
         """Advance a state held as a tuple of components, one target per component."""
         p00, p01, p10, p11, g0, g1 = self.coefficients
         x, xd = self.x, self.xdot
+        if len(target) == 3:  # the law's case, unrolled: a generator costs more than the arithmetic
+            (x0, x1, x2), (d0, d1, d2), (r0, r1, r2) = x, xd, target
+            self.x = (p00 * x0 + p01 * d0 + g0 * r0, p00 * x1 + p01 * d1 + g0 * r1, p00 * x2 + p01 * d2 + g0 * r2)
+            self.xdot = (p10 * x0 + p11 * d0 + g1 * r0, p10 * x1 + p11 * d1 + g1 * r1, p10 * x2 + p11 * d2 + g1 * r2)
+            return
         self.x = tuple(p00 * x[i] + p01 * xd[i] + g0 * target[i] for i in range(len(target)))
         self.xdot = tuple(p10 * x[i] + p11 * xd[i] + g1 * target[i] for i in range(len(target)))
 
@@ -206,7 +211,8 @@ class ControlLaw:
         f = (q * r, p * r, p * q)
         alpha = g.alpha
         alpha_e = (alpha * e[0], alpha * e[1], alpha * e[2])
-        s = tuple(alpha_e[i] + w1_hat[i] * f[i] - nu_d_dot[i] for i in range(3))
+        s = (alpha_e[0] + w1_hat[0] * f[0] - nu_d_dot[0], alpha_e[1] + w1_hat[1] * f[1] - nu_d_dot[1],
+             alpha_e[2] + w1_hat[2] * f[2] - nu_d_dot[2])
         tau = (-w2_hat_kg_m2[0] * s[0], -w2_hat_kg_m2[1] * s[1], -w2_hat_kg_m2[2] * s[2])
         mix = self.mixer.mix_components(xp, u, tau[0], tau[1], tau[2])
 

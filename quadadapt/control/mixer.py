@@ -117,30 +117,35 @@ class Mixer:
     def mix_components(self, xp, u: Any, tau_p: Any, tau_q: Any, tau_r: Any) -> MixComponents:
         """The policy on component-wise requests (``xp``: :mod:`quadadapt.control.xp` namespace):
         collective first, then roll and pitch scaled together, then yaw with what is left."""
-        c0, c1, c2, c3 = self._inverse_columns
+        # Written out per rotor (i = 0..3): comprehensions cost more than the arithmetic on floats.
+        (a0, a1, a2, a3), (b0, b1, b2, b3), (e0, e1, e2, e3), (g0, g1, g2, g3) = self._inverse_columns
         if not self.limited:
-            thrust = tuple(c0[i] * u + c1[i] * tau_p + c2[i] * tau_q + c3[i] * tau_r for i in range(4))
+            thrust = (a0 * u + b0 * tau_p + e0 * tau_q + g0 * tau_r, a1 * u + b1 * tau_p + e1 * tau_q + g1 * tau_r,
+                      a2 * u + b2 * tau_p + e2 * tau_q + g2 * tau_r, a3 * u + b3 * tau_p + e3 * tau_q + g3 * tau_r)
             no = xp.logical_and(False, u == u)  # False, in the kind of u
             return MixComponents(thrust, 1.0, 1.0, no, no)
         f_min, f_max = self.f_min_n, self.f_max_n
         u_c = xp.clip(u, 4.0 * f_min, 4.0 * f_max)
-        base = [u_c * c0[i] for i in range(4)]
-        d_rp = [tau_p * c1[i] + tau_q * c2[i] for i in range(4)]
+        base = (u_c * a0, u_c * a1, u_c * a2, u_c * a3)
+        d_rp = (tau_p * b0 + tau_q * e0, tau_p * b1 + tau_q * e1, tau_p * b2 + tau_q * e2, tau_p * b3 + tau_q * e3)
         k_rp = xp.max_scale(base, d_rp, f_min, f_max)
-        base = [base[i] + k_rp * d_rp[i] for i in range(4)]
-        d_yaw = [tau_r * c3[i] for i in range(4)]
+        base = (base[0] + k_rp * d_rp[0], base[1] + k_rp * d_rp[1], base[2] + k_rp * d_rp[2], base[3] + k_rp * d_rp[3])
+        d_yaw = (tau_r * g0, tau_r * g1, tau_r * g2, tau_r * g3)
         k_yaw = xp.max_scale(base, d_yaw, f_min, f_max)
         # The clip only removes rounding: base + k·delta is inside the box by construction.
-        thrust = tuple(xp.clip(base[i] + k_yaw * d_yaw[i], f_min, f_max) for i in range(4))
+        clip = xp.clip
+        thrust = (clip(base[0] + k_yaw * d_yaw[0], f_min, f_max), clip(base[1] + k_yaw * d_yaw[1], f_min, f_max),
+                  clip(base[2] + k_yaw * d_yaw[2], f_min, f_max), clip(base[3] + k_yaw * d_yaw[3], f_min, f_max))
         clipped = u_c != u
         saturated = xp.logical_or(clipped, xp.logical_or(k_rp < 1.0, k_yaw < 1.0))
         return MixComponents(thrust, k_rp, k_yaw, clipped, saturated)
 
     def torque_components(self, thrust_n) -> tuple[Any, Any, Any]:
         """Body torque (τp, τq, τr) of four rotor thrusts, rows 2–4 of ``M·f``, component-wise."""
-        m = self.matrix_rows
+        _, (p0, p1, p2, p3), (q0, q1, q2, q3), (r0, r1, r2, r3) = self.matrix_rows
         f0, f1, f2, f3 = thrust_n
-        return tuple(m[r][0] * f0 + m[r][1] * f1 + m[r][2] * f2 + m[r][3] * f3 for r in (1, 2, 3))
+        return (p0 * f0 + p1 * f1 + p2 * f2 + p3 * f3, q0 * f0 + q1 * f1 + q2 * f2 + q3 * f3,
+                r0 * f0 + r1 * f1 + r2 * f2 + r3 * f3)
 
     def mix(self, wrench: np.ndarray) -> MixResult:
         """Rotor thrusts for requested wrenches (N, 4), applying the saturation policy."""

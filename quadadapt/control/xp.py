@@ -16,15 +16,30 @@ from types import SimpleNamespace
 import numpy as np
 
 
+def _clip_float(x, lo, hi):
+    """min(max(x, lo), hi) with two comparisons instead of two builtin calls (the same result,
+    NaN and signed zeros included: max(x, lo) is lo only if lo > x, min(y, hi) is hi only if
+    hi < y)."""
+    if lo > x:
+        x = lo
+    if hi < x:
+        x = hi
+    return x
+
+
 def _max_scale_float(base, delta, f_min: float, f_max: float) -> float:
     """Largest k in [0, 1] with f_min <= b + k·d <= f_max for every (b, d) pair."""
     k = math.inf
     for b, d in zip(base, delta):
         if d > 0.0:
-            k = min(k, (f_max - b) / d)
+            c = (f_max - b) / d
+            if c < k:  # min(k, c)
+                k = c
         elif d < 0.0:
-            k = min(k, (f_min - b) / d)
-    return min(max(k, 0.0), 1.0)
+            c = (f_min - b) / d
+            if c < k:
+                k = c
+    return _clip_float(k, 0.0, 1.0)
 
 
 def _max_scale_array(base, delta, f_min: float, f_max: float) -> np.ndarray:
@@ -44,11 +59,11 @@ FLOAT = SimpleNamespace(
     sqrt=math.sqrt,
     minimum=min,
     maximum=max,
-    clip=lambda x, lo, hi: min(max(x, lo), hi),
+    clip=_clip_float,
     mod=lambda a, b: a % b,
     where=lambda cond, a, b: a if cond else b,
     logical_and=lambda a, b: bool(a and b),
-    logical_or=lambda a, b: bool(a or b),
+    logical_or=lambda a, b: True if a else bool(b),
     logical_not=lambda a: not a,
     max_scale=_max_scale_float,
 )

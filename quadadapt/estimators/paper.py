@@ -60,8 +60,9 @@ def paper_rates(params: PaperLawParams, e: Vec3, f: Vec3, alpha_e: Vec3, w1_hat:
     """(dŴ1/dt, dŴ2/dt) of (26), component-wise: ``γ1·f⊙e`` and ``γ2·e⊙(α·e + Ŵ1⊙f − N2d)``."""
     n2d = nu_d_dot if params.law == "corrected" else nu_d
     g1, g2 = params.gamma1, params.gamma2
-    dw1 = tuple(g1 * f[i] * e[i] for i in range(3))
-    dw2 = tuple(g2 * e[i] * (alpha_e[i] + w1_hat[i] * f[i] - n2d[i]) for i in range(3))
+    dw1 = (g1 * f[0] * e[0], g1 * f[1] * e[1], g1 * f[2] * e[2])
+    dw2 = (g2 * e[0] * (alpha_e[0] + w1_hat[0] * f[0] - n2d[0]), g2 * e[1] * (alpha_e[1] + w1_hat[1] * f[1] - n2d[1]),
+           g2 * e[2] * (alpha_e[2] + w1_hat[2] * f[2] - n2d[2]))
     return dw1, dw2
 
 
@@ -102,12 +103,12 @@ class PaperLaw(Estimator):
         dw1, dw2 = paper_rates(prm, sig.e_rad_s, f, sig.alpha_e, w1, sig.nu_d_rad_s, sig.nu_d_dot_rad_s2)
         # Floats only get here when adapting; arrays gate each flight by its own flag.
         k = dt_s if xp is FLOAT else adapting * dt_s
-        new_w2 = tuple(w2[i] + k * dw2[i] for i in range(3))
-        new_w1 = tuple(w1[i] + k * dw1[i] for i in range(3))
+        new_w2 = (w2[0] + k * dw2[0], w2[1] + k * dw2[1], w2[2] + k * dw2[2])
+        new_w1 = (w1[0] + k * dw1[0], w1[1] + k * dw1[1], w1[2] + k * dw1[2])
         if prm.projection:
-            b, lo, hi = prm.w1_bound, prm.inertia_min_kg_m2, prm.inertia_max_kg_m2
-            new_w1 = tuple(xp.clip(x, -b, b) for x in new_w1)
-            new_w2 = tuple(xp.clip(new_w2[i], lo[i], hi[i]) for i in range(3))
+            b, lo, hi, clip = prm.w1_bound, prm.inertia_min_kg_m2, prm.inertia_max_kg_m2, xp.clip
+            new_w1 = (clip(new_w1[0], -b, b), clip(new_w1[1], -b, b), clip(new_w1[2], -b, b))
+            new_w2 = (clip(new_w2[0], lo[0], hi[0]), clip(new_w2[1], lo[1], hi[1]), clip(new_w2[2], lo[2], hi[2]))
         self._w1, self._w2 = new_w1, new_w2
 
     # ------------------------------------------------------------------ logging

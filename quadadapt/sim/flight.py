@@ -98,6 +98,19 @@ class Flight:
         self._q0, self._v0 = v.qpos_adr, v.qvel_adr
         self._rotor_ids, self._rotor_act = v.rotor_ids, v.rotor_act_adr
         self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]  # a view: cheap to read
+        # Hot-path views (reads and writes of single elements without numpy dispatch).
+        d = self.data
+        self._qpos_mv, self._qvel_mv, self._ctrl_mv = memoryview(d.qpos), memoryview(d.qvel), memoryview(d.ctrl)
+        self._act_mv = memoryview(d.act) if self._rotor_act is not None else None
+        self._rotor_id_list = [int(i) for i in self._rotor_ids]
+        self._rotor_act_list = [int(i) for i in self._rotor_act] if self._rotor_act is not None else None
+        self._ref_rows: list[list[float]] = []
+        self._ref_next = 0
+        self._state_seen: tuple | None = None
+        sim = scenario.simulation
+        # Squared limits with a relative margin; anything near a limit gets the exact test.
+        self._limits = ((sim.max_position_error_m * (1 - 1e-9)) ** 2, (sim.max_body_rate_rad_s * (1 - 1e-9)) ** 2,
+                        math.cos(math.radians(sim.max_tilt_deg)) + 1e-9)
         self._set_initial_state()
 
     # ------------------------------------------------------------------ set-up
@@ -118,6 +131,9 @@ class Flight:
         if not self._armed or data is not self.data:
             return
         self._armed = False
+        # Cleared until the loop installs it for the next period: the period's other invocations
+        # (every physics step, four per step with RK4) then cost no Python dispatch.
+        mujoco.set_mjcb_control(None)
         self._control_update(data)
 
     def _reference(self, t: float):
@@ -126,20 +142,64 @@ class Flight:
             self._ref_t, self._ref = t, self.trajectory(t)
         return self._ref
 
+    def _reference_row(self, t: float) -> list[float]:
+        """The reference at t as one row ``[t, pos (3), vel (3), acc (3), yaw]`` of floats.
+        Sampled a block of control periods ahead (Trajectory.sample_rows, the same bits as a
+        sample at t), at the clock MuJoCo will show: time += timestep per physics step."""
+        rows, j = self._ref_rows, self._ref_next
+        while j < len(rows) and rows[j][0] < t:
+            j += 1
+        if j < len(rows) and rows[j][0] == t:
+            self._ref_next = j
+            return rows[j]
+        h, steps = self.model.opt.timestep, self.steps_per_control
+        times, tk = [], t
+        for _ in range(self._progress_every + 1):
+            times.append(tk)
+            for _ in range(steps):
+                tk = tk + h
+        self._ref_rows, self._ref_next = self.trajectory.sample_rows(np.array(times)).tolist(), 0
+        return self._ref_rows[0]
+
     def _write_thrust(self, thrust_n: tuple) -> list[float]:
         # The mixer's policy keeps commands inside [0, f_max] (and MuJoCo clamps to ctrlrange).
-        d = self.data
-        d.ctrl[self._rotor_ids] = thrust_n
-        return (d.act[self._rotor_act] if self._rotor_act is not None else d.ctrl[self._rotor_ids]).tolist()
+        # Element writes through memoryviews: a fancy-indexed numpy write costs microseconds.
+        ctrl, ids = self._ctrl_mv, self._rotor_id_list
+        ctrl[ids[0]], ctrl[ids[1]], ctrl[ids[2]], ctrl[ids[3]] = thrust_n
+        if self._act_mv is not None:
+            act, adr = self._act_mv, self._rotor_act_list
+            return [act[adr[0]], act[adr[1]], act[adr[2]], act[adr[3]]]
+        return [ctrl[ids[0]], ctrl[ids[1]], ctrl[ids[2]], ctrl[ids[3]]]
 
     def _control_update(self, d: mujoco.MjData) -> None:
         t = d.time
-        ref = self._reference(t)
+        row = self._reference_row(t)
         q0, v0 = self._q0, self._v0
-        qpos, qvel = d.qpos[q0:q0 + 7].tolist(), d.qvel[v0:v0 + 6].tolist()
-        self.loop.update(self._update_index, t, qpos[0:3], qvel[0:3], qpos[3:7], qvel[3:6], ref.pos_m.tolist(),
-                         ref.vel_m_s.tolist(), ref.acc_m_s2.tolist(), ref.yaw_rad, self._write_thrust)
+        seen = self._state_seen  # the state the divergence test read at the previous period's end
+        if seen is not None and seen[0] == t:
+            qpos, qvel = seen[1], seen[2]
+        else:
+            qpos, qvel = self._qpos_mv[q0:q0 + 7].tolist(), self._qvel_mv[v0:v0 + 6].tolist()
+        self._state_seen = None
+        self.loop.update(self._update_index, t, qpos[0:3], qvel[0:3], qpos[3:7], qvel[3:6], row[1:4], row[4:7],
+                         row[7:10], row[10], self._write_thrust)
         self._update_index += 1
+
+    def _may_have_diverged(self) -> bool:
+        """A conservative, cheap form of :meth:`_divergence` (False: it would return None)."""
+        q0, v0 = self._q0, self._v0
+        qpos, qvel = self._qpos_mv[q0:q0 + 7].tolist(), self._qvel_mv[v0:v0 + 6].tolist()
+        t = self.data.time
+        # Nothing changes the state between here and the next period's first callback: reuse it.
+        self._state_seen = (t, qpos, qvel)
+        row = self._reference_row(t)
+        ex, ey, ez = row[1] - qpos[0], row[2] - qpos[1], row[3] - qpos[2]
+        p, q, r = qvel[3], qvel[4], qvel[5]
+        x, y = qpos[4], qpos[5]
+        lim = self._limits
+        return not (ex * ex + ey * ey + ez * ez <= lim[0] and p * p + q * q + r * r <= lim[1]
+                    and 1.0 - 2.0 * (x * x + y * y) >= lim[2] and self._bad_qacc.number == 0
+                    and math.isfinite(sum(qpos) + sum(qvel)))
 
     # ------------------------------------------------------------------ the loop
     def _divergence(self) -> str | None:
@@ -179,16 +239,19 @@ class Flight:
             return self._result(reason, at, time.perf_counter() - start)
         model, data = self.model, self.data
         reason, at = None, None
+        step, install, steps = mujoco.mj_step, mujoco.set_mjcb_control, self.steps_per_control
         with control_callback(self):
             for k in range(self.n_updates):
                 self._armed = True
-                mujoco.mj_step(model, data, nstep=self.steps_per_control)
+                install(self)  # the callback clears itself after the period's update
+                step(model, data, nstep=steps)
                 if self._armed:
                     raise RuntimeError("the control callback did not run during mj_step")
-                reason = self._divergence()
-                if reason is not None:
-                    at = data.time
-                    break
+                if self._may_have_diverged():
+                    reason = self._divergence()
+                    if reason is not None:
+                        at = data.time
+                        break
                 if progress is not None and k % self._progress_every == 0:
                     progress(data.time)
         return self._result(reason, at, time.perf_counter() - start)
