@@ -34,7 +34,7 @@ from quadadapt.sim.compiled import run as compiled_run
 from quadadapt.sim.flight import FlightResult
 from quadadapt.sim.loop import ControlLoop
 from quadadapt.sim.monitor import divergence_reason, suspects
-from quadadapt.sim.recorder import Recorder
+from quadadapt.sim.recorder import BLOCK_SAMPLES, Recorder
 from quadadapt.control.reference import Reference
 
 # The log columns a summary needs (offline fit, convergence times); full logs come from flying
@@ -128,7 +128,8 @@ class BatchFlight:
         self.n_updates = int(round(base.simulation.duration_s / base.control_dt_s))
         self.recorder = Recorder(n, base.controls_per_log, self.law.mixer, np.array([v.truth.w1 for v in self.vehicles]),
                                  np.array([v.truth.diag_kg_m2 for v in self.vehicles]), self.estimator,
-                                 columns=None if full_log else SUMMARY_COLUMNS, scalar=False)
+                                 columns=None if full_log else SUMMARY_COLUMNS, scalar=False,
+                                 block_samples=min(BLOCK_SAMPLES, self.n_updates // base.controls_per_log + 1))
         self.loop = ControlLoop(self.law, self.estimator, [], self.recorder)
         self._set_initial_states()
 

@@ -59,7 +59,9 @@ class Recorder:
 
     def __init__(self, n: int, decimation: int, mixer: Mixer, true_w1: np.ndarray, true_diag: np.ndarray,
                  control: Estimator, shadows: Sequence[Estimator] = (), columns: dict[str, int] | None = None,
-                 scalar: bool = True) -> None:
+                 scalar: bool = True, block_samples: int = BLOCK_SAMPLES) -> None:
+        # block_samples: rows per log block (a batch that logs fewer samples than BLOCK_SAMPLES
+        # asks for just those: a block is allocated for all N flights at once).
         self.n, self.decimation, self.mixer = n, decimation, mixer
         self.true_w1, self.true_diag = np.atleast_2d(true_w1), np.atleast_2d(true_diag)
         self.control, self.shadows = control, list(shadows)
@@ -73,8 +75,9 @@ class Recorder:
         for name, width in self.columns.items():
             self._offsets[name] = (sum(w for _, w in self._offsets.values()), width)
         self._width = sum(self.columns.values())
-        self._blocks: list[np.ndarray] = []  # (BLOCK_SAMPLES, n, width) each
-        self._row = BLOCK_SAMPLES  # index in the current block; full → a new block
+        self.block_samples = max(1, int(block_samples))
+        self._blocks: list[np.ndarray] = []  # (block_samples, n, width) each
+        self._row = self.block_samples  # index in the current block; full → a new block
         self._true_w1_c = tuple(self.true_w1[:, i] if n > 1 else float(self.true_w1[0, i]) for i in range(3))
         self._true_diag_c = tuple(self.true_diag[:, i] if n > 1 else float(self.true_diag[0, i]) for i in range(3))
         self.scalar = scalar  # float components (one flight) or (N,) arrays
@@ -113,7 +116,7 @@ class Recorder:
                              adapting, active)
 
     def _new_block(self) -> None:
-        self._blocks.append(np.full((BLOCK_SAMPLES, self.n, self._width), np.nan))
+        self._blocks.append(np.full((self.block_samples, self.n, self._width), np.nan))
         self._row = 0
 
     def _sample_values(self, t, pos, vel, quat, nu, ref, step: ControlStep, w1_used, w2_used, rotor_now, adapting):
@@ -140,7 +143,7 @@ class Recorder:
 
     def _log_sample(self, t, pos, vel, quat, nu, ref, step: ControlStep, w1_used, w2_used, rotor_now, adapting,
                     active) -> None:
-        if self._row == BLOCK_SAMPLES:
+        if self._row == self.block_samples:
             self._new_block()
         values = self._sample_values(t, pos, vel, quat, nu, ref, step, w1_used, w2_used, rotor_now, adapting)
         block = self._blocks[-1]
@@ -185,15 +188,15 @@ class Recorder:
         first = int(self.n_logged if self.scalar else self.n_logged[j])
         done = 0
         while done < m:
-            block, row = divmod(first + done, BLOCK_SAMPLES)
+            block, row = divmod(first + done, self.block_samples)
             while len(self._blocks) <= block:
                 self._new_block()
-            take = min(m - done, BLOCK_SAMPLES - row)
+            take = min(m - done, self.block_samples - row)
             self._blocks[block][row:row + take, j, :] = selected[done:done + take]
             done += take
         if self.scalar:
             self.n_logged += m
-            self._row = self.n_logged - (len(self._blocks) - 1) * BLOCK_SAMPLES
+            self._row = self.n_logged - (len(self._blocks) - 1) * self.block_samples
         else:
             self.n_logged[j] += m
 
