@@ -166,8 +166,10 @@ class BatchFlight:
     def run(self, progress: Callable[[int], None] | None = None) -> list[FlightResult]:
         """Fly all flights; ``progress(k)`` is called every 100 control periods."""
         # --- compiled fast path hook (quadadapt.sim.compiled): same numbers, tested to 1e-12.
-        self.path = compiled.choose(self.path_requested, compiled_run.unsupported(
-            self.law, self.estimator, self.loop, self.recorder, self.optional_stages()))
+        why = compiled_run.unsupported(self.law, self.estimator, self.loop, self.recorder, self.optional_stages())
+        if why is None and not all(hasattr(t, "sample_rows") for t in self._unique):
+            why = "a trajectory without sample_rows"
+        self.path = compiled.choose(self.path_requested, why)
         if self.path == "compiled":
             start = time.perf_counter()
             out = compiled_run.fly_batch(self, progress)

@@ -152,6 +152,9 @@ class Flight:
         if j < len(rows) and rows[j][0] == t:
             self._ref_next = j
             return rows[j]
+        if not hasattr(self.trajectory, "sample_rows"):  # a custom trajectory: one sample at t
+            r = self.trajectory(t)
+            return [t, *r.pos_m.tolist(), *r.vel_m_s.tolist(), *r.acc_m_s2.tolist(), float(r.yaw_rad)]
         h, steps = self.model.opt.timestep, self.steps_per_control
         times, tk = [], t
         for _ in range(self._progress_every + 1):
@@ -228,6 +231,8 @@ class Flight:
         why = compiled_run.unsupported(self.law, self.estimator, self.loop, self.recorder, self.optional_stages())
         if why is None and type(self).__call__ is not Flight.__call__:
             why = "a modified control callback"
+        if why is None and not hasattr(self.trajectory, "sample_rows"):
+            why = "a trajectory without sample_rows"
         return compiled.choose(self.path_requested, why)
 
     def run(self, progress: Callable[[float], None] | None = None) -> FlightResult:

@@ -27,6 +27,7 @@ from quadadapt.sim import compiled
 from quadadapt.sim.compiled import FULL_COLUMNS, LOG_WIDTH, REF_WIDTH, QaFlight
 from quadadapt.sim.loop import ControlLoop
 from quadadapt.sim.monitor import divergence_reason, suspects
+from quadadapt.sim.recorder import Recorder
 
 _INTEGRATOR_CALLS = {int(mujoco.mjtIntegrator.mjINT_RK4): 4}  # mjcb_control calls per step; others: 1
 
@@ -45,7 +46,7 @@ def unsupported(law: Any, estimator: Any, loop: Any, recorder: Any, extras: dict
     for name, value in extras.items():
         if value is not None:
             return name
-    if any(name not in FULL_COLUMNS for name in recorder.columns):
+    if type(recorder) is not Recorder or any(name not in FULL_COLUMNS for name in recorder.columns):
         return "log columns the compiled controller does not write"
     return None
 
@@ -114,9 +115,11 @@ def _period_starts(t0: float, periods: int, steps: int, h: float) -> tuple[np.nd
     return out, t
 
 
-def _check(f: QaFlight) -> None:
+def _check(f: QaFlight, expected_k: int | None = None) -> None:
     if f.error:
         raise RuntimeError(compiled.ERRORS.get(f.error, f"compiled controller error {f.error}"))
+    if expected_k is not None and f.stop_at < 0 and f.k != expected_k:
+        raise RuntimeError(f"the compiled controller ran {f.k} control updates where {expected_k} were due")
 
 
 def _write_back_scalar(flight: Any, f: QaFlight) -> None:
@@ -162,7 +165,7 @@ def fly_single(flight: Any, progress: Callable[[float], None] | None = None) -> 
                 mujoco.mj_copyData(saved_d, model, data)
                 ctypes.memmove(ctypes.addressof(saved_c), ctypes.addressof(f), ctypes.sizeof(f))
                 mujoco.mj_step(model, data, nstep=periods * steps)
-                _check(f)
+                _check(f, k + periods)
                 if f.stop_at >= 0:  # may have diverged at the end of period stop_at - 1
                     j = f.stop_at
                     mujoco.mj_copyData(data, model, saved_d)
@@ -170,7 +173,7 @@ def fly_single(flight: Any, progress: Callable[[float], None] | None = None) -> 
                     f.block_len = j - k
                     if j > k:
                         mujoco.mj_step(model, data, nstep=(j - k) * steps)
-                    _check(f)
+                    _check(f, j)
                     flight.recorder.append_rows(0, logs[:f.log_rows], FULL_COLUMNS)
                     k = j
                     reason = flight._divergence()
@@ -266,7 +269,7 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
             ctypes.memmove(saved_c, flights, size * n)
             b.step(ids, nstep=periods * steps)
             for i in ids:
-                _check(flights[i])
+                _check(flights[i], k + periods)
             for i in ids:
                 f = flights[i]
                 while f.stop_at >= 0:  # may have diverged: re-fly it alone from its last saved point
@@ -275,7 +278,7 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
                     ctypes.memmove(ctypes.addressof(f), ctypes.addressof(saved_c[i]), size)
                     if j > start:
                         b.step(np.array([i], dtype=np.int32), nstep=(j - start) * steps)
-                    _check(f)
+                    _check(f, j)
                     reason = exact(i)
                     if reason is not None:
                         reasons[i], at[i], active[i] = reason, float(clock[i]), False
@@ -286,7 +289,7 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
                     ctypes.memmove(ctypes.addressof(saved_c[i]), ctypes.addressof(f), size)
                     if k + periods > j:
                         b.step(np.array([i], dtype=np.int32), nstep=(k + periods - j) * steps)
-                    _check(f)
+                    _check(f, k + periods)
                 rec.append_rows(int(i), logs[i, :f.log_rows], FULL_COLUMNS)
             k += periods
             if progress is not None:
