@@ -144,5 +144,14 @@ class Trajectory:
             out[:, 7:10] = -amp * w * w * np.sin(arg)
         else:
             raise ValueError(f"trajectory.type: unknown {self.type!r}")
-        out[:, 10] = [self.yaw(x)[0] for x in t.tolist()]
+        yaw = self.yaw
+        if yaw.type == "constant":
+            out[:, 10] = yaw.value_rad
+        elif yaw.type == "rate":
+            out[:, 10] = yaw.value_rad + yaw.rate_rad_s * t
+        elif yaw.type == "sine":  # math.sin per element, as YawProfile does
+            w, sin, v, a = 2.0 * math.pi / yaw.period_s, math.sin, yaw.value_rad, yaw.amplitude_rad
+            out[:, 10] = [v + a * sin(w * x) for x in t.tolist()]
+        else:
+            out[:, 10] = [yaw(x)[0] for x in t.tolist()]
         return out
