@@ -211,3 +211,22 @@ def test_reference_rows_are_the_samples_bit_for_bit(trajectory):
         ref = trajectory(t)
         assert row.tolist() == [t, *ref.pos_m.tolist(), *ref.vel_m_s.tolist(), *ref.acc_m_s2.tolist(), ref.yaw_rad]
     assert math.isfinite(rows.sum())
+
+
+def test_the_c_file_was_checked_against_the_python_law_as_it_is():
+    """controller.c transcribes the Python law: a change there must be carried into the C file
+    (this file's tests then show it gives the same numbers) before the digest is updated; until
+    then ``auto`` flies Python and says why."""
+    assert compiled.reference_digest() == compiled.REFERENCE_DIGEST, (
+        "control/law.py, mixer.py, xp.py, kinematics.py or estimators/paper.py changed: bring "
+        "quadadapt/sim/compiled/controller.c in line, run tests/test_compiled.py, then set "
+        f"REFERENCE_DIGEST = {compiled.reference_digest()!r} in quadadapt/sim/compiled/__init__.py")
+
+
+def test_a_changed_python_law_falls_back(monkeypatch, capsys):
+    monkeypatch.setattr(compiled, "REFERENCE_DIGEST", "0" * 16)
+    compiled._NOTED.clear()
+    flight = Flight(_scenario(simulation={"duration_s": 0.02}))
+    flight.run()
+    assert flight.path == "python"
+    assert "changed since controller.c was checked" in capsys.readouterr().err

@@ -77,6 +77,23 @@ ERRORS = {
 CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 
+# The Python files controller.c transcribes. A researcher who changes one of them must not get
+# the old C law silently: until the C file is brought in line and tests/test_compiled.py passes,
+# ``auto`` falls back to Python (with a note). Then set REFERENCE_DIGEST to reference_digest().
+REFERENCE_FILES = ("control/law.py", "control/mixer.py", "control/xp.py", "control/kinematics.py",
+                   "estimators/paper.py")
+REFERENCE_DIGEST = "e0606504c23251bd"
+
+
+def reference_digest() -> str:
+    """sha256 (first 16 hex digits) of the Python reference files, as they are now."""
+    root = Path(__file__).resolve().parent.parent.parent
+    h = hashlib.sha256()
+    for name in REFERENCE_FILES:
+        h.update(name.encode() + b"\0" + (root / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
 class Unavailable(RuntimeError):
     """Why the compiled path cannot be used (its message is the one-line note)."""
 
@@ -125,6 +142,9 @@ def load(version: str | None = None) -> ctypes.CDLL:
     ``~/.cache/quadadapt/<mujoco version>/<sha256 of source and flags>.so``; raises
     :class:`Unavailable` (no compiler, a version mismatch, a failed build)."""
     check_version(version)
+    if reference_digest() != REFERENCE_DIGEST:
+        raise Unavailable("the Python control law changed since controller.c was checked against it "
+                          "(see quadadapt.sim.compiled.REFERENCE_DIGEST)")
     source = SOURCE.read_bytes()
     compiler = os.environ.get("CC", "cc")
     digest = hashlib.sha256(source + " ".join(CFLAGS).encode() + compiler.encode()).hexdigest()[:16]
