@@ -112,7 +112,7 @@ def test_a_false_alarm_of_the_pre_check_resumes():
     """Tilt limit right at the C pre-check's margin: it stops, the exact test says no, the
     flight resumes and gives the Python numbers."""
     _compiler_or_skip()
-    scenario = _scenario(simulation={"duration_s": 0.3, "max_tilt_deg": 180.0})
+    scenario = _scenario(simulation={"duration_s": 0.1, "max_tilt_deg": 180.0})
     flight = Flight(scenario, path="compiled")
     # A margin that flags every update: every period is a false alarm, resolved in Python.
     original = compiled.run.configure

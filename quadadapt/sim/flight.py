@@ -106,7 +106,6 @@ class Flight:
         self._rotor_act_list = [int(i) for i in self._rotor_act] if self._rotor_act is not None else None
         self._ref_rows: list[list[float]] = []
         self._ref_next = 0
-        self._state_seen: tuple | None = None
         sim = scenario.simulation
         # Squared limits with a relative margin; anything near a limit gets the exact test.
         self._limits = ((sim.max_position_error_m * (1 - 1e-9)) ** 2, (sim.max_body_rate_rad_s * (1 - 1e-9)) ** 2,
@@ -178,12 +177,7 @@ class Flight:
         t = d.time
         row = self._reference_row(t)
         q0, v0 = self._q0, self._v0
-        seen = self._state_seen  # the state the divergence test read at the previous period's end
-        if seen is not None and seen[0] == t:
-            qpos, qvel = seen[1], seen[2]
-        else:
-            qpos, qvel = self._qpos_mv[q0:q0 + 7].tolist(), self._qvel_mv[v0:v0 + 6].tolist()
-        self._state_seen = None
+        qpos, qvel = self._qpos_mv[q0:q0 + 7].tolist(), self._qvel_mv[v0:v0 + 6].tolist()
         self.loop.update(self._update_index, t, qpos[0:3], qvel[0:3], qpos[3:7], qvel[3:6], row[1:4], row[4:7],
                          row[7:10], row[10], self._write_thrust)
         self._update_index += 1
@@ -192,10 +186,7 @@ class Flight:
         """A conservative, cheap form of :meth:`_divergence` (False: it would return None)."""
         q0, v0 = self._q0, self._v0
         qpos, qvel = self._qpos_mv[q0:q0 + 7].tolist(), self._qvel_mv[v0:v0 + 6].tolist()
-        t = self.data.time
-        # Nothing changes the state between here and the next period's first callback: reuse it.
-        self._state_seen = (t, qpos, qvel)
-        row = self._reference_row(t)
+        row = self._reference_row(self.data.time)
         ex, ey, ez = row[1] - qpos[0], row[2] - qpos[1], row[3] - qpos[2]
         p, q, r = qvel[3], qvel[4], qvel[5]
         x, y = qpos[4], qpos[5]
