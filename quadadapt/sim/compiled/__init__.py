@@ -142,10 +142,13 @@ def load(version: str | None = None) -> ctypes.CDLL:
     ``~/.cache/quadadapt/<mujoco version>/<sha256 of source and flags>.so``; raises
     :class:`Unavailable` (no compiler, a version mismatch, a failed build)."""
     check_version(version)
-    if reference_digest() != REFERENCE_DIGEST:
+    try:
+        digest_now, source = reference_digest(), SOURCE.read_bytes()
+    except OSError as exc:
+        raise Unavailable(f"cannot read the compiled controller's sources ({exc.strerror}: {exc.filename})") from None
+    if digest_now != REFERENCE_DIGEST:
         raise Unavailable("the Python control law changed since controller.c was checked against it "
                           "(see quadadapt.sim.compiled.REFERENCE_DIGEST)")
-    source = SOURCE.read_bytes()
     compiler = os.environ.get("CC", "cc")
     digest = hashlib.sha256(source + " ".join(CFLAGS).encode() + compiler.encode()).hexdigest()[:16]
     target = cache_dir(version) / f"{digest}.so"
