@@ -328,8 +328,10 @@ def test_copies_are_validated_and_there_is_no_unvalidated_copy():
 
 
 def test_bench_duration_zero_is_one_line(tmp_path, capsys):
-    assert main(["bench", str(ROOT / "scenarios" / "hover.yaml"), "--duration", "0", "--json", str(tmp_path / "b.json")]) == 2
-    assert capsys.readouterr().err.strip() == "error: SimulationSection: duration_s: must be > 0, got 0.0"
+    with pytest.raises(SystemExit) as info:  # refused by the argument parser, before any flight
+        main(["bench", str(ROOT / "scenarios" / "hover.yaml"), "--duration", "0", "--json", str(tmp_path / "b.json")])
+    assert info.value.code == 2
+    assert capsys.readouterr().err.strip() == "error: argument --duration: expected a finite number > 0, got '0'"
 
 
 def test_a_new_union_member_is_one_class_and_one_line():
