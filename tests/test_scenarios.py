@@ -11,6 +11,8 @@ import pytest
 from quadadapt.scenario import load_scenario
 
 SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
+# The estimator-zoo flights (30 s with four shadow estimators, ~25 s each) run with -m slow.
+FLOWN = [pytest.param(p, id=p.stem, marks=[pytest.mark.slow] if p.stem.startswith("zoo-") else []) for p in SCENARIOS]
 
 
 def test_scenarios_are_shipped():
@@ -18,7 +20,7 @@ def test_scenarios_are_shipped():
     assert {"identify", "paper", "hover", "circle"} <= names
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+@pytest.mark.parametrize("path", FLOWN)
 def test_shipped_scenario_meets_its_expectations(path, shipped_runs):
     code, out, run = shipped_runs(path.stem)
     summary = json.loads((run / "summary.json").read_text())

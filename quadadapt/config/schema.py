@@ -212,12 +212,16 @@ _TRAJECTORY_KEYS = {
     "helix": ("center_m", "radius_m", "period_s", "climb_rate_m_s"),
     "lissajous": ("center_m", "amplitude_m", "frequency_hz", "phase_rad"),
     "figure8": ("center_m", "amplitude_m", "period_s"),
+    # Designed (control/excitation.py): a Lissajous path and a sine heading chosen to maximise the
+    # information matrix's smallest eigenvalue within the tilt and rotor limits; no yaw: key.
+    "excitation": ("center_m", "horizon_s", "max_tilt_deg", "thrust_band", "max_amplitude_m", "max_frequency_hz",
+                   "design_seed", "candidates"),
 }
 
 
 @record
 class TrajectorySection(_Record):
-    USED_BY: ClassVar[tuple] = ("type", {k: (*v, "yaw") for k, v in _TRAJECTORY_KEYS.items()})
+    USED_BY: ClassVar[tuple] = ("type", {k: (*v, "yaw") if k != "excitation" else v for k, v in _TRAJECTORY_KEYS.items()})
 
     type: Choice(*_TRAJECTORY_KEYS) = "hover"
     center_m: Vec3(**LENGTH) = (0.0, 0.0, 1.0)
@@ -230,6 +234,19 @@ class TrajectorySection(_Record):
     frequency_hz: Vec3(ge=0, le=1e3) = (0.0, 0.0, 0.0)
     phase_rad: Vec3(**ANGLE) = (0.0, 0.0, 0.0)
     yaw: Section(YawSection) = dataclasses.field(default_factory=YawSection)
+    horizon_s: Num(ge=0.5, le=600) = 5.0  # the excitation's design horizon
+    max_tilt_deg: Num(gt=0, lt=90) = 35.0
+    thrust_band: tuple[Num(ge=0, le=1), Num(ge=0, le=1)] = (0.15, 0.85)  # rotor thrust band, fractions of f_max
+    max_amplitude_m: Num(gt=0, le=100) = 1.5
+    max_frequency_hz: Num(ge=0.2, le=20) = 1.2
+    design_seed: Int(ge=0, le=2**32 - 1) = 0
+    candidates: Int(ge=1, le=100_000) = 400
+
+    @model_validator(mode="after")
+    def _band(self) -> TrajectorySection:
+        if not self.thrust_band[0] < self.thrust_band[1]:
+            raise fail(f"low must be below high, got {list(self.thrust_band)}", "thrust_band")
+        return self
 
 
 @record
@@ -474,8 +491,29 @@ class Scenario(_Record):
 
     def trajectory_fn(self) -> Trajectory:
         t = self.trajectory
+        if t.type == "excitation":
+            return Trajectory(type="lissajous", center_m=t.center_m, amplitude_m=(d := self.excitation_design()).amplitude_m,
+                              frequency_hz=d.frequency_hz, phase_rad=d.phase_rad,
+                              yaw=YawProfile(type="sine", amplitude_rad=d.yaw_amplitude_rad, period_s=d.yaw_period_s))
         kwargs = {k: getattr(t, k) for k in _TRAJECTORY_KEYS[t.type]}
         return Trajectory(type=t.type, yaw=YawProfile(**to_plain(t.yaw)), **kwargs)
+
+    def excitation_design(self):
+        """The designed manoeuvre of ``trajectory: {type: excitation}`` for the nominal vehicle
+        (see quadadapt.control.excitation); cached, so every caller gets the same one."""
+        from quadadapt.control.excitation import design_excitation
+
+        t, nominal = self.trajectory, self.nominal()
+        f_max = self.rotor_params().max_thrust_n(nominal)
+        if f_max is None:  # ideal rotors: the band of a 2.5 thrust-to-weight vehicle keeps it realistic
+            f_max = 2.5 * nominal.hover_thrust_per_rotor_n
+        try:
+            return design_excitation(t.horizon_s, t.max_tilt_deg, t.thrust_band[0], t.thrust_band[1], t.max_amplitude_m,
+                                     t.max_frequency_hz, nominal.mass_kg, nominal.drag_kt_n_s_m, nominal.gravity_m_s2,
+                                     tuple(nominal.inertia_kg_m2), nominal.arm_length_m, nominal.yaw_coeff_m, f_max,
+                                     t.candidates, t.design_seed)
+        except ValueError as exc:
+            raise ScenarioError(str(exc)) from None
 
     @property
     def control_dt_s(self) -> float:

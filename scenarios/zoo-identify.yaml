@@ -1,0 +1,93 @@
+name: zoo-identify
+seed: 0
+vehicle:
+  perturbation:
+    inertia_scale:
+    - 1.4
+    - 1.3
+    - 0.7
+rotors:
+  mode: limited
+  thrust_to_weight: 2.5
+  tau_m_s: 0.02
+controller:
+  kp:
+  - 4.0
+  - 4.0
+  - 6.0
+  kd:
+  - 3.0
+  - 3.0
+  - 4.0
+  k_eta:
+  - 8.0
+  - 8.0
+  - 6.0
+  angle_filter:
+    wn_rad_s: 40.0
+    zeta: 1.0
+  rate_filter:
+    wn_rad_s: 40.0
+    zeta: 1.0
+  alpha: 80.0
+  gamma1: 30.0
+  gamma2: 0.1
+  law: corrected
+  pause_on_saturation: true
+  projection:
+    enabled: true
+    inertia_min_scale: 0.25
+    inertia_max_scale: 4.0
+    w1_bound: 1.0
+trajectory:
+  type: lissajous
+  center_m:
+  - 0.0
+  - 0.0
+  - 1.0
+  amplitude_m:
+  - 1.0
+  - 0.6
+  - 0.2
+  frequency_hz:
+  - 0.2
+  - 0.4
+  - 0.3
+  yaw:
+    type: sine
+    amplitude_rad: 1.0
+    period_s: 4.0
+simulation:
+  integrator: rk4
+  timestep_s: 0.0005
+  control_rate_hz: 1000
+  duration_s: 30
+logging:
+  rate_hz: 100
+  rerun: true
+expect:
+  diverged: false
+  position_rmse_m:
+    max: 0.15
+description: 'identify''s flight (limited rotors, 20 ms lag, +40/+30/-30 %) with the estimator zoo in
+  shadow: RLS, IV, DREM and composite adaptation on the same signals as the paper''s law, each modelling
+  the rotor lag with the nominal time constant.'
+estimators:
+- type: rls
+  torque: lagged
+  bias: false
+  products: false
+- type: iv
+  torque: lagged
+  bias: false
+  products: false
+  expect_error_pct:
+    max: 0.5
+- type: drem
+  torque: lagged
+  bias: false
+  products: false
+- type: composite
+  torque: lagged
+  bias: false
+  products: false
