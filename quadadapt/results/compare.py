@@ -83,6 +83,10 @@ def _run_entry(run_dir: str, s: dict[str, Any]) -> dict[str, Any]:
         "position_rmse_m": s["position_rmse_m"],
         "rate_error_rms_rad_s": s["rate_error_rms_rad_s"],
         "warnings": s.get("warnings", []),
+        # Every estimator of the flight (control role and shadows), as its summary gives it.
+        "estimators": {name: {"role": e.get("role"), "error_pct": e.get("error_pct"),
+                              "time_within_2pct_s": e.get("time_within_2pct_s"), "covers_truth": e.get("covers_truth")}
+                       for name, e in (s.get("estimators") or {}).items()},
     }
 
 
@@ -163,6 +167,14 @@ def render(result: dict[str, Any], fmt: str) -> str:
         fmt3 = lambda xs: "[" + ", ".join(_n(x, "+.3f") for x in xs) + "]"  # noqa: E731
         lines.append(f"{'' if md else '  '}Ŵ1 {fmt3(w1['estimate'])} vs true {fmt3(w1['true'])}; implied by the inertia estimate {fmt3(w1['implied_by_inertia_estimate'])}")
         lines.append(f"{'' if md else '  '}position RMSE {_n(r['position_rmse_m'], '.4f')} m")
+        if len(r["estimators"]) > 1:
+            rows = []
+            for name, e in r["estimators"].items():
+                err = e["error_pct"] or [None] * 3
+                t2 = e["time_within_2pct_s"] or [None] * 3
+                rows.append([name, e["role"] or "", *(_n(x, "+.3f") for x in err), *(_fmt_t(x) for x in t2)])
+            lines += _table(["estimator", "role", "Ix error %", "Iy error %", "Iz error %", "Ix t±2 % (s)", "Iy t±2 % (s)",
+                             "Iz t±2 % (s)"], rows, md)
         for w in r["warnings"]:
             lines.append(f"{'- ' if md else '  '}warning: {w}")
         lines.append("")
