@@ -11,6 +11,9 @@ import pytest
 from quadadapt.scenario import load_scenario
 
 SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
+# The realism scenarios (issue 11) fly 30 s each with sensors, wind or events: slow-marked.
+REALISM = {"identify-realistic", "payload-drop", "gusty", "rotor-loss"}
+FLOWN = [pytest.param(p, marks=pytest.mark.slow) if p.stem in REALISM else p for p in SCENARIOS]
 
 
 def test_scenarios_are_shipped():
@@ -18,7 +21,7 @@ def test_scenarios_are_shipped():
     assert {"identify", "paper", "hover", "circle"} <= names
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+@pytest.mark.parametrize("path", FLOWN, ids=[p.stem for p in SCENARIOS])
 def test_shipped_scenario_meets_its_expectations(path, shipped_runs):
     code, out, run = shipped_runs(path.stem)
     summary = json.loads((run / "summary.json").read_text())

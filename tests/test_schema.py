@@ -71,12 +71,18 @@ def _old_module(name: str):
     return module
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+# The realism scenarios (issue 11) use sections the old parser never had.
+OLD_SCENARIOS = [p for p in SCENARIOS if p.stem not in {"identify-realistic", "payload-drop", "gusty", "rotor-loss"}]
+
+
+@pytest.mark.parametrize("path", OLD_SCENARIOS, ids=[p.stem for p in OLD_SCENARIOS])
 def test_shipped_scenarios_load_to_the_values_of_the_old_parser(path):
     old = _old_module("scenario")
     before, after = old.load_scenario(path), load_scenario(path)
     plain = to_plain(after)
     assert plain.pop("sensors") == {"type": "identity"} and plain.pop("estimators") == []  # the new, default sections
+    assert (plain.pop("actuation"), plain.pop("wind"), plain.pop("events")) == (  # realism (issue 11): none
+        {"delay_periods": 0}, {"constant_m_s": [0.0, 0.0, 0.0], "dryden": None, "gusts": []}, [])
     assert plain == old.to_plain(before)
     assert dump_scenario(after).startswith(old.dump_scenario(before))
     for method in ("nominal", "perturbation", "rotor_params", "stability_warnings"):
@@ -134,7 +140,7 @@ BAD_SCENARIOS = {
     "estimator_projection": ("estimators:\n  - {type: paper, projection: {inertia_max_scale: 0.1}}\n",
                              "estimators[0].projection.inertia_max_scale: must exceed inertia_min_scale"),
     "estimators_not_list": ("estimators: {type: paper}\n", "estimators: expected a list of estimators"),
-    "sensor_type": ("sensors: {type: kalman}\n", "sensors.type: must be one of ['identity'], got 'kalman'"),
+    "sensor_type": ("sensors: {type: kalman}\n", "sensors.type: must be one of ['identity', 'realistic'], got 'kalman'"),
     "sensor_key": ("sensors: {type: identity, noise: 1.0}\n", "sensors.noise: unknown key"),
     "scale_and_inertia": ("vehicle:\n  perturbation: {inertia_scale: 1.2, inertia_kg_m2: [0.01, 0.01, 0.01]}\n",
                           "vehicle.perturbation.inertia_scale: not used when inertia_kg_m2 is given"),
@@ -303,7 +309,7 @@ def test_records_built_in_python_give_the_yaml_errors(case):
     (lambda: ProjectionSection(True, 0.5, 0.4), "ProjectionSection: inertia_max_scale: must exceed inertia_min_scale (0.5)"),
     (lambda: Bound(min=3, max=2), "Bound: min: min 3 exceeds max 2"),
     (lambda: PaperEstimatorSection(name="a/b"), "PaperEstimatorSection: name: must be usable as a folder name"),
-    (lambda: dataclasses.replace(Scenario(), sensors={"type": "gps"}), "Scenario: sensors.type: must be one of ['identity']"),
+    (lambda: dataclasses.replace(Scenario(), sensors={"type": "gps"}), "Scenario: sensors.type: must be one of ['identity', 'realistic']"),
 ])
 def test_every_construction_path_validates(build, expected):
     with pytest.raises(ScenarioError) as info:

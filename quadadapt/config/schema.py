@@ -26,6 +26,7 @@ from quadadapt.plant.vehicle import INTEGRATORS, Perturbation, RotorParams, Vehi
 from quadadapt.config.fields import (Bool, Choice, Int, Num, SafeName, Section, Str, TaggedUnion, Vec3, check_mapping_keys,
                      check_used_by_values, fail, record, render, short)
 from quadadapt.config.loading import read_yaml
+from quadadapt.config import realism  # realism sections (issue 11): sensors, actuation, wind, events
 
 _TABLE1 = VehicleParams()
 # adaptive: Theorem 3.1. fixed-nominal: the same controller with the estimates frozen at their
@@ -313,7 +314,7 @@ class IdentitySensorSection(_Record):
 
 # A new member: one record class above with ``type: Literal["..."]``, and its name in one of these.
 ESTIMATOR_TYPES = (PaperEstimatorSection,)
-SENSOR_TYPES = (IdentitySensorSection,)
+SENSOR_TYPES = (IdentitySensorSection, realism.RealisticSensorSection)
 EstimatorSection = TaggedUnion(ESTIMATOR_TYPES)
 SensorSection = TaggedUnion(SENSOR_TYPES, default="identity")
 MAX_ESTIMATORS = 32
@@ -359,10 +360,14 @@ class Scenario(_Record):
     expect: Section(ExpectSection) = dataclasses.field(default_factory=ExpectSection)
     sensors: SensorSection = dataclasses.field(default_factory=IdentitySensorSection)
     estimators: EstimatorList = ()
+    # realism (issue 11; config/realism.py): none by default
+    actuation: Section(realism.ActuationSection) = dataclasses.field(default_factory=realism.ActuationSection)
+    wind: Section(realism.WindSection) = dataclasses.field(default_factory=realism.WindSection)
+    events: realism.EventList = ()
 
     @model_validator(mode="after")
     def _cross_field(self) -> Scenario:
-        problem = self._problem()
+        problem = self._problem() or realism.realism_problem(self)
         if problem is not None:
             raise fail(problem[1], problem[0])
         return self

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from quadadapt.results import analysis
+from quadadapt.results.events import event_report
 from quadadapt.scenario import Bound, Scenario
 from quadadapt.sim.flight import FlightResult
 
@@ -79,6 +80,9 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         warnings.append(f"no offline fit: {offline.unavailable_reason}")
     if result.interrupted:
         warnings.append(f"interrupted at t = {result.sim_time_s:.3f} s ({result.interrupted}): the flight is incomplete")
+    if result.events:  # issue 11: the plant changed during the flight
+        warnings.append("the plant changed during the flight (events): the top-level truth is the vehicle at the end; "
+                        "the offline fit assumes one plant over the whole log")
     expectations = evaluate_expectations(scenario, metrics, diverged)
     passed = all(e["passed"] for e in expectations) and not result.interrupted
     status = "interrupted" if result.interrupted else "diverged" if diverged else ("ok" if passed else "expectations-failed")
@@ -135,6 +139,7 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         "saturated_fraction": metrics["saturated_fraction"],
         "warnings": warnings,
         "expectations": expectations,
+        **({"events": event_report(result.events, log, scenario.simulation.duration_s)} if result.events else {}),
     })
 
 

@@ -33,6 +33,7 @@ from quadadapt.sim.flight import FlightResult
 from quadadapt.sim.loop import ControlLoop
 from quadadapt.sim.monitor import divergence_reason, suspects
 from quadadapt.sim.recorder import Recorder
+from quadadapt.sim import plant_io
 from quadadapt.control.reference import Reference
 
 # The log columns a summary needs (offline fit, convergence times); full logs come from flying
@@ -47,6 +48,7 @@ _PER_FLIGHT = {
     ("controller", "gamma1"), ("controller", "gamma2"), ("controller", "initial_estimate"),
     ("controller", "projection", "inertia_min_scale"), ("controller", "projection", "inertia_max_scale"),
     ("controller", "projection", "w1_bound"),
+    ("wind",), ("events",),  # issue 11: per flight (sensors and actuation are shared; noise seeds are the seeds)
 }
 
 
@@ -120,10 +122,21 @@ class BatchFlight:
         self._unique = list(dict.fromkeys(trajectories))
         self._traj_index = np.array([self._unique.index(t) for t in trajectories])
         self.n_updates = int(round(base.simulation.duration_s / base.control_dt_s))
+        # Realism (issue 11): sensors, actuation delay, wind and events, per flight where they differ.
+        self.io = plant_io.PlantIO(scenarios, plant_io.BatchPlant(self.batch, self.base_vehicle),
+                                   [v.truth for v in self.vehicles], scalar=False) \
+            if plant_io.wants_plant_io(scenarios) else None
+        columns, extra = (None if full_log else SUMMARY_COLUMNS), None
+        if self.io is not None:
+            extra = self.io.log_columns() if full_log else {"true_mass_kg": 1, "true_inertia_kg_m2": 3, "true_com_m": 3}
+            if not full_log and any(s.events for s in scenarios):  # the event report's tracking error
+                columns = {**SUMMARY_COLUMNS, "pos_m": 3, "pos_d_m": 3}
         self.recorder = Recorder(n, base.controls_per_log, self.law.mixer, np.array([v.truth.w1 for v in self.vehicles]),
                                  np.array([v.truth.diag_kg_m2 for v in self.vehicles]), self.estimator,
-                                 columns=None if full_log else SUMMARY_COLUMNS, scalar=False)
+                                 columns=columns, scalar=False, extra_columns=extra)
         self.loop = ControlLoop(self.law, self.estimator, [], self.recorder)
+        if self.io is not None:
+            self.loop.io, self.recorder.extra_source = self.io, self.io.log_values
         self._set_initial_states()
 
     def _set_initial_states(self) -> None:
@@ -132,6 +145,7 @@ class BatchFlight:
         v = self.base_vehicle
         q0, v0, rotor_ids = v.qpos_adr, v.qvel_adr, v.rotor_ids
         quats, nus, yaws = np.zeros((n, 4)), np.zeros((n, 3)), np.zeros(n)
+        poss, vels, thrusts = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)
         for i, s in enumerate(self.scenarios):
             pos, vel, quat, nu, u0 = build.initial_state(s, np.random.default_rng(s.seed))
             qpos[i, q0:q0 + 3], qpos[i, q0 + 3:q0 + 7], qvel[i, v0:v0 + 3], qvel[i, v0 + 3:v0 + 6] = pos, quat, vel, nu
@@ -141,7 +155,16 @@ class BatchFlight:
             if v.rotor_act_adr is not None:
                 b.bind("act")[i, v.rotor_act_adr] = per_rotor
             quats[i], nus[i], yaws[i] = quat, nu, s.trajectory_fn()(0.0).yaw_rad
+            poss[i], vels[i], thrusts[i] = pos, vel, per_rotor
         self.law.reset(quats, nus, yaws)
+        if self.io is not None:
+            if self.io.sensors is not None:
+                b.forward()  # the accelerometer's first reading, as a single flight's mj_forward gives it
+
+            def cols(a):
+                return tuple(a[:, i].copy() for i in range(a.shape[1]))
+
+            self.io.reset(cols(poss), cols(vels), cols(quats), cols(nus), (thrusts.copy(),) * 4)
 
     def _reference(self, t: float) -> Reference:
         samples = [traj(t) for traj in self._unique]
@@ -176,6 +199,7 @@ class BatchFlight:
         ref_end: Reference | None = None
         ref_end_t = math.nan
         ids = np.flatnonzero(active)
+        io = self.io
 
         def write_thrust(thrust_n: tuple) -> tuple:
             thrust = np.stack(np.broadcast_arrays(*thrust_n), axis=1)
@@ -198,6 +222,8 @@ class BatchFlight:
                 vel = tuple(qvel[:, v0 + i].copy() for i in range(3))
                 nu = tuple(qvel[:, v0 + 3 + i].copy() for i in range(3))
                 cols = [tuple(np.asarray(a)[:, i] for i in range(3)) for a in (ref.pos_m, ref.vel_m_s, ref.acc_m_s2)]
+                if io is not None:  # events and wind of this period (set_const keeps the state read above)
+                    io.before_period(t, active)
                 self.loop.update(k, t, pos, vel, quat, nu, *cols, np.asarray(ref.yaw_rad), write_thrust, active)
                 updates[ids] += 1
                 b.step(ids, nstep=steps)
@@ -218,6 +244,8 @@ class BatchFlight:
         w1_f = np.array(np.broadcast_arrays(*self.estimator.w1, np.zeros(n))[:3]).T
         w2_f = np.array(np.broadcast_arrays(*self.estimator.inertia_kg_m2, np.zeros(n))[:3]).T
         for i, s in enumerate(self.scenarios):
+            if io is not None and io.applied[i]:  # the truth at the end, read back from the edited model
+                self.vehicles[i].truth = io.plant.truth(i)
             t_i = float(clock[i])
             final_ref = self._unique[self._traj_index[i]](t_i)
             final_error = float(np.linalg.norm(final_ref.pos_m - qpos[i, q0:q0 + 3]))
@@ -228,5 +256,6 @@ class BatchFlight:
                 w1_final=w1_f[i].copy(), w2_final_kg_m2=w2_f[i].copy(),
                 diverged_reason=reasons[i], diverged_at_s=None if math.isnan(at[i]) else float(at[i]),
                 stats=self.recorder.stats(i, final_error),
+                events=[] if io is None else io.applied[i],
             ))
         return results

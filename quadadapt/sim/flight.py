@@ -29,6 +29,7 @@ from quadadapt.plant.vehicle import Vehicle
 from quadadapt.scenario import Scenario
 from quadadapt.sim.loop import ControlLoop
 from quadadapt.sim.monitor import divergence_reason
+from quadadapt.sim import plant_io
 from quadadapt.sim.recorder import LOG_COLUMNS, Recorder  # noqa: F401  (LOG_COLUMNS: public)
 
 
@@ -64,6 +65,7 @@ class FlightResult:
     diverged_at_s: float | None = None
     stats: dict[str, float] = field(default_factory=dict)
     interrupted: str | None = None  # what stopped an incomplete flight (SIGINT, SIGTERM)
+    events: list = field(default_factory=list)  # applied events, with the truth after each (issue 11)
 
 
 class Interrupted(Exception):
@@ -91,9 +93,15 @@ class Flight:
         self.law = build.control_law([scenario], FLOAT)
         self.estimator = build.control_estimator([scenario], [truth], FLOAT)
         self._w1_0, self._w2_0 = np.array(self.estimator.w1), np.array(self.estimator.inertia_kg_m2)
-        recorder = Recorder(1, scenario.controls_per_log, self.law.mixer, truth.w1, truth.diag_kg_m2, self.estimator)
+        # Realism (sensors, actuation delay, wind, events): only when the scenario asks for it.
+        self.io = plant_io.PlantIO([scenario], plant_io.SinglePlant(self.vehicle, self.data), [truth], scalar=True) \
+            if plant_io.wants_plant_io([scenario]) else None
+        recorder = Recorder(1, scenario.controls_per_log, self.law.mixer, truth.w1, truth.diag_kg_m2, self.estimator,
+                            extra_columns=None if self.io is None else self.io.log_columns())
         self.recorder = recorder
         self.loop = ControlLoop(self.law, self.estimator, [], recorder)
+        if self.io is not None:
+            self.loop.io, recorder.extra_source = self.io, self.io.log_values
         self._ref_t, self._ref = math.nan, None
         self._update_index = 0
         self._armed = False
@@ -116,6 +124,8 @@ class Flight:
             d.act[self.vehicle.rotor_act_adr] = per_rotor  # the motors spin at the thrust the start asks for
         mujoco.mj_forward(self.model, d)
         self.law.reset(quat[None], nu[None], self.trajectory(0.0).yaw_rad)
+        if self.io is not None:
+            self.io.reset(pos.tolist(), vel.tolist(), quat.tolist(), nu.tolist(), (float(per_rotor),) * 4)
 
     # ------------------------------------------------------------------ the callback
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -166,9 +176,12 @@ class Flight:
         model, data = self.model, self.data
         reason, at, interrupted = None, None, None
         start = time.perf_counter()
+        io = self.io
         try:
             with control_callback(self):
                 for k in range(self.n_updates):
+                    if io is not None:
+                        io.before_period(data.time)
                     self._armed = True
                     mujoco.mj_step(model, data, nstep=self.steps_per_control)
                     if self._armed:
@@ -186,6 +199,8 @@ class Flight:
         wall = time.perf_counter() - start
         q0 = self._q0
         final_error = float(np.linalg.norm(self.trajectory(data.time).pos_m - data.qpos[q0:q0 + 3]))
+        if io is not None and io.applied[0]:  # the truth at the end, read back from the edited model
+            self.vehicle.truth = io.plant.truth(0)
         return FlightResult(
             scenario=self.scenario,
             vehicle=self.vehicle,
@@ -202,6 +217,7 @@ class Flight:
             diverged_at_s=at,
             stats=self.recorder.stats(0, final_error),
             interrupted=interrupted,
+            events=[] if io is None else io.applied[0],
         )
 
 

@@ -59,8 +59,10 @@ class Recorder:
 
     def __init__(self, n: int, decimation: int, mixer: Mixer, true_w1: np.ndarray, true_diag: np.ndarray,
                  control: Estimator, shadows: Sequence[Estimator] = (), columns: dict[str, int] | None = None,
-                 scalar: bool = True) -> None:
+                 scalar: bool = True, extra_columns: dict[str, int] | None = None) -> None:
         self.n, self.decimation, self.mixer = n, decimation, mixer
+        # Extra columns (realism, sim/plant_io): ``extra_source()`` gives their values per sample.
+        self.extra_source = None
         self.true_w1, self.true_diag = np.atleast_2d(true_w1), np.atleast_2d(true_diag)
         self.control, self.shadows = control, list(shadows)
         base = dict(LOG_COLUMNS if columns is None else columns)
@@ -68,6 +70,7 @@ class Recorder:
             base.update(getattr(control, "LOG_COLUMNS", {}))
         for est in self.shadows:
             base[shadow_column(est.name)] = 3
+        base.update(extra_columns or {})
         self.columns = base
         self._offsets: dict[str, tuple[int, int]] = {}
         for name, width in self.columns.items():
@@ -136,6 +139,8 @@ class Recorder:
             values.update(extra(step.e_rad_s, w1_used, w2_used, self._true_w1_c, self._true_diag_c))
         for est in self.shadows:
             values[shadow_column(est.name)] = est.inertia_kg_m2
+        if self.extra_source is not None:
+            values.update(self.extra_source())
         return values
 
     def _log_sample(self, t, pos, vel, quat, nu, ref, step: ControlStep, w1_used, w2_used, rotor_now, adapting,

@@ -1,0 +1,265 @@
+"""The realism sections of a scenario (issue 11): realistic sensors, actuation delay, wind and
+mid-flight events. Identity / none by default, so a scenario without them flies exactly as before.
+
+Defaults are the sensor and wind models' documented defaults (docs/sensors.md, docs/wind.md):
+a BMI088-class IMU (gyro 0.014 °/s/√Hz, accelerometer 190 µg/√Hz, RotorS bias random walks), a
+Mahony attitude filter, a 100 Hz mocap with 0.5 mm noise, 10 ms latency and a 10 Hz velocity
+low-pass. Everything random is drawn from the scenario seed (quadadapt.seeding).
+
+Kept in its own module so that schema.py only imports it: ``SENSOR_TYPES`` gets
+:class:`RealisticSensorSection`, the scenario gets ``actuation``, ``wind`` and ``events``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Annotated, Any, ClassVar, Literal, Optional
+
+from pydantic import AfterValidator, BeforeValidator, model_validator
+
+from quadadapt.config.fields import (Bool, Choice, Int, Num, Section, TaggedUnion, Vec3, check_mapping_keys,
+                                     check_used_by_values, fail, record, short)
+from quadadapt.plant.vehicle import ROTORS
+from quadadapt.sensors import imu
+
+_DEG = math.pi / 180.0
+DELAY = dict(ge=0, le=10_000)  # control periods
+MAX_EVENTS = 64
+MAX_GUSTS = 64
+
+
+class _Record:
+    """Unknown keys and the USED_BY rule, as every scenario record (see schema._Record)."""
+
+    @model_validator(mode="before")
+    @classmethod
+    def _keys(cls, data: Any) -> Any:
+        return check_mapping_keys(cls, data)
+
+    @model_validator(mode="after")
+    def _used_by(self) -> Any:
+        return check_used_by_values(self)
+
+
+# ---------------------------------------------------------------------------- sensors
+@record
+class GyroSection(_Record):
+    """Rate gyro (quadadapt.sensors.imu.Gyro): y = (1+s)·ω + b + N_w/√dt·n, b a random walk."""
+
+    enabled: Bool = True
+    noise_density_rad_s_sqrt_hz: Num(ge=0, le=10) = imu.BMI088_GYRO_NOISE_DENSITY_RAD_S_SQRT_HZ
+    bias_random_walk_rad_s2_sqrt_hz: Num(ge=0, le=10) = imu.ROTORS_GYRO_BIAS_RANDOM_WALK_RAD_S2_SQRT_HZ
+    initial_bias_rad_s: Vec3(ge=-10, le=10) = (0.0, 0.0, 0.0)
+    initial_bias_std_rad_s: Num(ge=0, le=10) = 0.0
+    scale_factor_error: Vec3(ge=-0.5, le=0.5) = (0.0, 0.0, 0.0)
+    delay_steps: Int(**DELAY) = 0
+
+
+@record
+class AccelSection(_Record):
+    """Accelerometer (feeds the Mahony filter only)."""
+
+    enabled: Bool = True
+    noise_density_m_s2_sqrt_hz: Num(ge=0, le=100) = imu.BMI088_ACCEL_NOISE_DENSITY_M_S2_SQRT_HZ
+    bias_random_walk_m_s3_sqrt_hz: Num(ge=0, le=100) = imu.ROTORS_ACCEL_BIAS_RANDOM_WALK_M_S3_SQRT_HZ
+    initial_bias_m_s2: Vec3(ge=-100, le=100) = (0.0, 0.0, 0.0)
+    initial_bias_std_m_s2: Num(ge=0, le=100) = 0.0
+    scale_factor_error: Vec3(ge=-0.5, le=0.5) = (0.0, 0.0, 0.0)
+
+
+@record
+class AttitudeSection(_Record):
+    """Where the controller's attitude comes from: a Mahony filter on the noisy IMU (with a
+    heading from a noisy orientation measurement), the noisy orientation alone, or the truth."""
+
+    source: Choice("mahony", "noisy", "truth") = "mahony"
+    kp_rad_s: Num(ge=0, le=1e3) = 1.0
+    ki_rad_s2: Num(ge=0, le=1e3) = 0.25
+    kp_heading_rad_s: Num(ge=0, le=1e3) = 1.0
+    orientation_std_rad: Num(ge=0, le=1) = 0.5 * _DEG
+    heading: Bool = True
+    accel_compensation: Bool = True
+    accel_cutoff_hz: Num(gt=0, le=1e5) | None = 5.0
+    delay_steps: Int(**DELAY) = 0
+
+
+@record
+class MocapSection(_Record):
+    """Motion capture: noisy position at its own rate with latency, velocity by differencing."""
+
+    enabled: Bool = True
+    rate_hz: Num(ge=1e-3, le=1e5) = 100.0
+    noise_std_m: Num(ge=0, le=10) = 0.5e-3
+    latency_s: Num(ge=0, le=10) = 0.010
+    velocity_cutoff_hz: Num(gt=0, le=1e5) | None = 10.0
+    delay_steps: Int(**DELAY) = 0
+
+
+@record
+class RealisticSensorSection(_Record):
+    """The sensor stage between plant and controller (quadadapt.sensors.stage.RealisticSensors):
+    the controller and every estimator see the measurement; the log keeps the truth beside it."""
+
+    type: Literal["realistic"] = "realistic"
+    gyro: Section(GyroSection) = dataclasses.field(default_factory=GyroSection)
+    accel: Section(AccelSection) = dataclasses.field(default_factory=AccelSection)
+    attitude: Section(AttitudeSection) = dataclasses.field(default_factory=AttitudeSection)
+    mocap: Section(MocapSection) = dataclasses.field(default_factory=MocapSection)
+
+
+# ---------------------------------------------------------------------------- actuation
+@record
+class ActuationSection(_Record):
+    """``delay_periods``: the rotor commands reach the motors k control periods late."""
+
+    delay_periods: Int(**DELAY) = 0
+
+
+# ---------------------------------------------------------------------------- wind
+@record
+class DrydenSection(_Record):
+    """Dryden turbulence (MIL-F-8785C low-altitude model, quadadapt.disturbances.wind)."""
+
+    wind_speed_6m_m_s: Num(gt=0, le=100) = 5.0
+    altitude_m: Num(gt=0, le=1e4) = 2.0
+    direction_rad: Num(ge=-1e3, le=1e3) = 0.0
+    airspeed_m_s: Num(gt=0, le=1e3) | None = None
+
+
+@record
+class GustSection(_Record):
+    """A discrete "1 − cosine" gust (MIL-F-8785C §3.7.2.4, quadadapt.disturbances.wind.DiscreteGust):
+    the speed rises to ``amplitude_m_s`` along ``direction`` (world frame) in ``rise_s`` from
+    ``start_s``, then holds (``hold``, the standard's shape) or falls back to zero (``pulse``)."""
+
+    start_s: Num(ge=0, le=1e5) = 1.0
+    rise_s: Num(gt=0, le=1e5) = 0.5
+    amplitude_m_s: Num(ge=-100, le=100) = 0.0
+    direction: Vec3(ge=-1e3, le=1e3) = (1.0, 0.0, 0.0)
+    shape: Choice("hold", "pulse") = "pulse"
+
+    @model_validator(mode="after")
+    def _direction(self) -> "GustSection":
+        if self.direction == (0.0, 0.0, 0.0):
+            raise fail("must not be zero", "direction")
+        return self
+
+
+def _gust_list(value: Any) -> Any:
+    if value is None:
+        return ()
+    if isinstance(value, (list, tuple)):
+        if len(value) > MAX_GUSTS:
+            raise fail(f"at most {MAX_GUSTS} gusts, got {len(value)}")
+        return tuple(value)
+    raise fail(f"expected a list of gusts, got {type(value).__name__} {short(value)}")
+
+
+GustList = Annotated[tuple[Section(GustSection), ...],
+                     BeforeValidator(_gust_list, json_schema_input_type=Optional[list[GustSection]])]
+
+
+@record
+class WindSection(_Record):
+    """Wind through the drag law on the air-relative velocity: constant + turbulence + gusts."""
+
+    constant_m_s: Vec3(ge=-100, le=100) = (0.0, 0.0, 0.0)
+    dryden: Section(DrydenSection, optional=True) | None = None
+    gusts: GustList = ()
+
+    @property
+    def calm(self) -> bool:
+        return self.constant_m_s == (0.0, 0.0, 0.0) and self.dryden is None and not self.gusts
+
+
+# ---------------------------------------------------------------------------- events
+TIME = dict(ge=0, le=1e5)
+
+
+@record
+class PayloadEvent(_Record):
+    """A payload attached (``attach``) to or dropped (``drop``) from the vehicle: a rigid body
+    of ``mass_kg`` with its own inertia (about its CoM, body axes) at ``com_m`` (body frame).
+    A drop removes a payload the true vehicle carries from the start (the scenario's vehicle
+    includes it)."""
+
+    type: Literal["payload"] = "payload"
+    t_s: Num(**TIME) = 1.0
+    action: Choice("attach", "drop") = "drop"
+    mass_kg: Num(gt=0, le=1e3) = 0.1
+    inertia_kg_m2: Vec3(ge=0, le=1e3) = (0.0, 0.0, 0.0)
+    com_m: Vec3(ge=-10, le=10) = (0.0, 0.0, 0.0)
+
+
+@record
+class InertiaStepEvent(_Record):
+    """The vehicle's principal moments multiplied by ``inertia_scale`` (mass and CoM unchanged)."""
+
+    type: Literal["inertia_step"] = "inertia_step"
+    t_s: Num(**TIME) = 1.0
+    inertia_scale: Vec3(ge=1e-3, le=1e3) = (1.0, 1.0, 1.0)
+
+
+@record
+class RotorLossEvent(_Record):
+    """Rotor ``rotor`` loses ``fraction`` of its thrust (and of its reaction torque): the actuator's
+    gain is scaled by 1 − fraction."""
+
+    type: Literal["rotor_loss"] = "rotor_loss"
+    t_s: Num(**TIME) = 1.0
+    rotor: Choice(*ROTORS) = "rotor1"
+    fraction: Num(ge=0, le=1) = 0.2
+
+
+@record
+class GyroBiasStepEvent(_Record):
+    """The gyro's bias jumps by ``bias_rad_s`` (needs ``sensors: {type: realistic}`` with the gyro on)."""
+
+    type: Literal["gyro_bias_step"] = "gyro_bias_step"
+    t_s: Num(**TIME) = 1.0
+    bias_rad_s: Vec3(ge=-100, le=100) = (0.0, 0.0, 0.0)
+
+
+EVENT_TYPES = (PayloadEvent, InertiaStepEvent, RotorLossEvent, GyroBiasStepEvent)
+EventSection = TaggedUnion(EVENT_TYPES)
+
+
+def _event_list(value: Any) -> Any:
+    if value is None:
+        return ()
+    if isinstance(value, (list, tuple)):
+        if len(value) > MAX_EVENTS:
+            raise fail(f"at most {MAX_EVENTS} events, got {len(value)}")
+        return tuple(value)
+    raise fail(f"expected a list of events (each a mapping with a type:), got {type(value).__name__} {short(value)}")
+
+
+def _time_order(events: tuple) -> tuple:
+    for i in range(1, len(events)):
+        if events[i].t_s < events[i - 1].t_s:
+            raise fail(f"events must be in time order: t_s {events[i].t_s:g} is before {events[i - 1].t_s:g}", f"[{i}].t_s")
+    return events
+
+
+EventList = Annotated[tuple[EventSection, ...],
+                      BeforeValidator(_event_list, json_schema_input_type=Optional[list[EventSection]]),
+                      AfterValidator(_time_order)]
+
+
+def realism_problem(scenario: Any) -> tuple[str, str] | None:
+    """Cross-field checks of the realism sections, as (dotted path, message), or None."""
+    sensors = scenario.sensors
+    gyro_on = getattr(sensors, "type", "identity") == "realistic" and sensors.gyro.enabled
+    for i, e in enumerate(scenario.events):
+        if e.type == "gyro_bias_step" and not gyro_on:
+            return (f"events[{i}].type", "a gyro bias step needs sensors: {type: realistic} with the gyro enabled")
+        if e.t_s >= scenario.simulation.duration_s:
+            return (f"events[{i}].t_s", f"{e.t_s:g} s is not inside the flight (duration {scenario.simulation.duration_s:g} s)")
+    return None
+
+
+def has_realism(scenario: Any) -> bool:
+    """Does the scenario ask for anything beyond today's perfect-state, still-air, fixed plant?"""
+    return (getattr(scenario.sensors, "type", "identity") != "identity" or scenario.actuation.delay_periods > 0
+            or not scenario.wind.calm or bool(scenario.events))

@@ -1,0 +1,95 @@
+"""Mid-flight changes of the true vehicle, applied to the compiled MuJoCo model (never to the
+controller): payload attach/drop, inertia step, rotor thrust loss.
+
+Mass properties: the new (mass, CoM, inertia tensor about the CoM, body axes) is computed here,
+written to ``body_mass``/``body_ipos``/``body_inertia``/``body_iquat`` (principal moments and
+axes, as the builder writes them) and made effective with ``mj_setConst`` (the free body's
+cached ``dof_M0`` otherwise keeps the old inertia). ``mj_setConst`` overwrites ``qpos`` with
+``qpos0``, so the position is saved and put back. (Nothing else is recomputed here: the next ``mj_step`` does, so that the accelerometer
+reading stays the one of the last acceleration evaluation, as in a batch.) The drag site ``com`` follows the CoM (drag acts at the CoM).
+
+Momentum: the joint velocities are kept, so every material point of the vehicle keeps its
+velocity across the event (the free joint's linear velocity is that of the body origin, its
+angular velocity the body's). The momentum of the mass that stays is therefore continuous; a
+dropped payload leaves with its own momentum, an attached one joins moving with the vehicle.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from quadadapt.plant.vehicle import BODY, GroundTruth, _principal_axes, check_inertia_tensor
+
+
+class MassProperties(NamedTuple):
+    mass_kg: float
+    com_m: np.ndarray  # body frame
+    inertia_kg_m2: np.ndarray  # (3, 3) about the CoM, body axes
+
+    @classmethod
+    def of(cls, truth: GroundTruth) -> "MassProperties":
+        return cls(float(truth.mass_kg), np.array(truth.com_m, dtype=float), np.array(truth.inertia_kg_m2, dtype=float))
+
+
+def _shift(d: np.ndarray) -> np.ndarray:
+    """Parallel-axis term per unit mass: |d|²·1 − d·dᵀ."""
+    d = np.asarray(d, dtype=float)
+    return float(d @ d) * np.eye(3) - np.outer(d, d)
+
+
+def with_payload(props: MassProperties, mass_kg: float, com_m, inertia_kg_m2, sign: int) -> MassProperties:
+    """The vehicle with a rigid payload added (sign = +1) or removed (sign = −1); the payload's
+    inertia is about its own CoM, body axes (a (3,) diagonal or (3, 3))."""
+    p_inertia = np.asarray(inertia_kg_m2, dtype=float)
+    if p_inertia.shape == (3,):
+        p_inertia = np.diag(p_inertia)
+    r_p = np.asarray(com_m, dtype=float)
+    m0, c0, i0 = props
+    m1 = m0 + sign * mass_kg
+    if m1 <= 0:
+        raise ValueError(f"a payload of {mass_kg:g} kg cannot be dropped from a vehicle of {m0:g} kg")
+    c1 = (m0 * c0 + sign * mass_kg * r_p) / m1
+    # Everything about the new CoM: the vehicle's tensor shifted, the payload's shifted, summed.
+    i1 = i0 + m0 * _shift(c0 - c1) + sign * (p_inertia + mass_kg * _shift(r_p - c1))
+    i1 = 0.5 * (i1 + i1.T)
+    check_inertia_tensor(i1, "events: the vehicle after the payload event")
+    return MassProperties(m1, c1, i1)
+
+
+def with_inertia_scale(props: MassProperties, scale) -> MassProperties:
+    """Diagonal entries multiplied by ``scale`` (D·I·D with D = diag(√scale): stays a tensor)."""
+    d = np.diag(np.sqrt(np.asarray(scale, dtype=float)))
+    i1 = d @ props.inertia_kg_m2 @ d
+    check_inertia_tensor(i1, "events: the vehicle after the inertia step")
+    return MassProperties(props.mass_kg, props.com_m.copy(), i1)
+
+
+def model_fields(props: MassProperties) -> dict[str, np.ndarray]:
+    """The compiled model's body fields for these mass properties."""
+    moments, iquat = _principal_axes(props.inertia_kg_m2)
+    return {"mass": np.array([props.mass_kg]), "ipos": props.com_m.copy(), "inertia": moments, "iquat": iquat}
+
+
+def apply_mass_properties(model: mujoco.MjModel, data: mujoco.MjData, props: MassProperties, body: str = BODY) -> None:
+    """Write the mass properties into one compiled model and make them effective, keeping the state."""
+    b = model.body(body).id
+    f = model_fields(props)
+    model.body_mass[b] = f["mass"][0]
+    model.body_ipos[b] = f["ipos"]
+    model.body_inertia[b] = f["inertia"]
+    model.body_iquat[b] = f["iquat"]
+    model.site_pos[model.site("com").id] = f["ipos"]
+    # The compiler marked the body "simple" (inertial frame = body frame, diagonal); an edited
+    # CoM or axes may break that, which mj_setConst refuses: take the general path.
+    model.body_simple[b], model.body_sameframe[b] = 0, 0
+    qpos = data.qpos.copy()
+    mujoco.mj_setConst(model, data)
+    data.qpos[:] = qpos  # the next mj_step recomputes everything that depends on the model
+
+
+def scale_rotor(model: mujoco.MjModel, rotor: str, factor: float) -> None:
+    """A rotor's force (thrust and reaction torque, both through its gear) scaled by ``factor``."""
+    model.actuator_gainprm[model.actuator(rotor).id, 0] *= factor
