@@ -287,3 +287,35 @@ def test_realism_scenarios_are_shipped(name):
 
     s = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / f"{name}.yaml")
     assert plant_io.wants_plant_io([s])
+
+
+def test_a_sweep_varies_noise_seeds_wind_and_event_times_per_flight(tmp_path):
+    from pathlib import Path
+
+    from quadadapt.campaign.sweep import Sweep, run_chunk
+
+    base = Path(__file__).resolve().parent.parent / "scenarios" / "payload-drop.yaml"
+    drop = "{type: payload, t_s: %s, action: drop, mass_kg: 0.1, inertia_kg_m2: [0.0015, 0.0015, 0.0005]}"
+    attach = "{type: payload, t_s: 0.0, action: attach, mass_kg: 0.1, inertia_kg_m2: [0.0015, 0.0015, 0.0005]}"
+    path = tmp_path / "realism.yaml"
+    path.write_text(f"""name: realism
+base: {base}
+overrides:
+  simulation: {{duration_s: 0.6}}
+  logging: {{rate_hz: 100, rerun: false}}
+  sensors: {{type: realistic}}
+  wind: {{dryden: {{wind_speed_6m_m_s: 3.0, altitude_m: 2.0}}}}
+grid:
+  seed: [1, 2]
+  wind.constant_m_s: [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]
+  events: [[{attach}, {drop % 0.2}], [{attach}, {drop % 0.4}]]
+chunk_size: 8
+""")
+    sweep = Sweep(path)
+    sweep.check_batchable()
+    summaries = run_chunk(sweep.flights)["summaries"]
+    assert len(summaries) == 8
+    drops = sorted({s["events"][1]["applied_at_s"] for s in summaries})
+    assert drops == pytest.approx([0.2, 0.4])
+    finals = {tuple(s["inertia_final_estimate_kg_m2"]) for s in summaries}
+    assert len(finals) == 8  # every flight its own noise, wind and event time
