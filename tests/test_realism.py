@@ -244,7 +244,10 @@ def test_rotor_loss_and_inertia_step_reach_the_model():
     m = r.vehicle.model
     assert m.actuator_gainprm[m.actuator("rotor3").id, 0] == pytest.approx(0.8)
     np.testing.assert_allclose(r.vehicle.truth.diag_kg_m2, before.diag_kg_m2 * [1.2, 1.0, 0.9], rtol=1e-14)
-    assert [e["type"] for e in build_summary(r)["events"]] == ["rotor_loss", "inertia_step"]
+    events = build_summary(r)["events"]
+    assert [e["type"] for e in events] == ["rotor_loss", "inertia_step"]
+    # In the period that contains t_s on the control grid, not one early by the clock's rounding.
+    assert [e["applied_at_s"] for e in events] == pytest.approx([0.2, 0.4], abs=1e-9)
 
 
 def test_gyro_bias_step_shows_in_the_logged_bias():

@@ -5,8 +5,9 @@ Mass properties: the new (mass, CoM, inertia tensor about the CoM, body axes) is
 written to ``body_mass``/``body_ipos``/``body_inertia``/``body_iquat`` (principal moments and
 axes, as the builder writes them) and made effective with ``mj_setConst`` (the free body's
 cached ``dof_M0`` otherwise keeps the old inertia). ``mj_setConst`` overwrites ``qpos`` with
-``qpos0``, so the position is saved and put back. (Nothing else is recomputed here: the next ``mj_step`` does, so that the accelerometer
-reading stays the one of the last acceleration evaluation, as in a batch.) The drag site ``com`` follows the CoM (drag acts at the CoM).
+``qpos0``, so the position is saved and put back; nothing else is recomputed here (the next
+``mj_step`` does), so the accelerometer reading stays that of the last acceleration evaluation,
+as in a batch. The drag site ``com`` follows the CoM (drag acts at the CoM).
 
 Momentum: the joint velocities are kept, so every material point of the vehicle keeps its
 velocity across the event (the free joint's linear velocity is that of the body origin, its
