@@ -184,6 +184,9 @@ def test_payload_event_truth_equals_the_model_and_the_summary():
     assert np.all(mass[t < 0.3 - 1e-9] == before.mass_kg) and np.all(mass[t >= 0.3 - 1e-9] == m1)
     assert ev["applied_at_s"] == pytest.approx(0.3, abs=1e-9)
     assert "control" in ev["estimators"] and ev["peak_position_error_after_m"] > 0
+    from quadadapt.results.summary import format_table
+
+    assert "event payload at 0.300 s: " in format_table(summary, None)
 
 
 def _momentum(m, d):

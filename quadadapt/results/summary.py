@@ -205,6 +205,12 @@ def format_table(summary: dict[str, Any], recording: str | None) -> str:
         f"{summary['sim_time_s']:.2f} s simulated in {summary['wall_time_s']:.2f} s wall "
         f"({summary['sim_time_s'] / max(summary['wall_time_s'], 1e-9):.1f}x real time)"
     )
+    for event in summary.get("events", []):  # issue 11: per event, the control role's re-convergence
+        control = event["estimators"].get("control", {})
+        again = control.get("time_to_reconverge_2pct_s")
+        lines.append(f"event {event['type']} at {event['applied_at_s']:.3f} s: "
+                     + (f"re-converged within 2 % in {again:.2f} s" if again is not None else "not back within 2 %")
+                     + f", peak position error after {_fmt(event['peak_position_error_after_m'], '.3f')} m")
     for warning in summary.get("warnings", []):
         lines.append(f"warning: {warning}")
     failed = [e for e in summary["expectations"] if not e["passed"]]
