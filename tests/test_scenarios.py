@@ -11,8 +11,11 @@ import pytest
 from quadadapt.scenario import load_scenario
 
 SCENARIOS = sorted((Path(__file__).resolve().parent.parent / "scenarios").glob("*.yaml"))
-# The estimator-zoo flights (30 s with four shadow estimators, ~25 s each) run with -m slow.
-FLOWN = [pytest.param(p, id=p.stem, marks=[pytest.mark.slow] if p.stem.startswith("zoo-") else []) for p in SCENARIOS]
+# Slow-marked: the estimator-zoo flights (30 s with four shadow estimators, ~25 s each) and the
+# realism scenarios (30 s each with sensors, wind or events).
+REALISM = {"identify-realistic", "payload-drop", "gusty", "rotor-loss"}
+FLOWN = [pytest.param(p, id=p.stem, marks=[pytest.mark.slow] if p.stem.startswith("zoo-") or p.stem in REALISM else [])
+         for p in SCENARIOS]
 
 
 def test_scenarios_are_shipped():

@@ -71,7 +71,11 @@ def _old_module(name: str):
     return module
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+# The realism scenarios (issue 11) use sections the old parser never had.
+OLD_SCENARIOS = [p for p in SCENARIOS if p.stem in ("circle", "hover", "identify", "paper")]  # what the old parser read
+
+
+@pytest.mark.parametrize("path", OLD_SCENARIOS, ids=[p.stem for p in OLD_SCENARIOS])
 def test_shipped_scenarios_load_to_the_values_of_the_old_parser(path):
     old = _old_module("scenario")
     before, after = old.load_scenario(path), load_scenario(path)
@@ -81,6 +85,8 @@ def test_shipped_scenarios_load_to_the_values_of_the_old_parser(path):
     controller = plain["controller"]
     assert controller.pop("robust") == {"sigma_1_s": 0.0, "e_mod_gain": 0.0, "dead_zone_rad_s": 0.0}
     assert controller.pop("estimator") == "paper" and controller["projection"].pop("consistent") is False
+    assert (plain.pop("actuation"), plain.pop("wind"), plain.pop("events")) == (  # realism (issue 11): none
+        {"delay_periods": 0}, {"constant_m_s": [0.0, 0.0, 0.0], "dryden": None, "gusts": []}, [])
     assert plain == old.to_plain(before)
     for line in old.dump_scenario(before).splitlines():
         assert line in dump_scenario(after).splitlines()
@@ -118,11 +124,13 @@ def test_shipped_sweeps_expand_to_the_flights_of_the_old_parser():
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_dump_loads_back_equal(path, tmp_path):
-    scenario = load_scenario(path).replace({"estimators": [{"type": "paper", "name": "slow", "gamma1": 1.0}]})
+    base = load_scenario(path)
+    extra = {"type": "paper", "name": "slow", "gamma1": 1.0}
+    scenario = base.replace({"estimators": [*(to_plain(e) for e in base.estimators), extra]})
     copy = tmp_path / "resolved.yaml"
     copy.write_text(dump_scenario(scenario))
     assert load_scenario(copy) == scenario
-    assert scenario.estimators[0].gamma1 == 1.0 and scenario.estimators[0].projection == ProjectionSection()
+    assert scenario.estimators[-1].gamma1 == 1.0 and scenario.estimators[-1].projection == ProjectionSection()
 
 
 # ---------------------------------------------------------------------------- one-line errors
@@ -139,7 +147,7 @@ BAD_SCENARIOS = {
     "estimator_projection": ("estimators:\n  - {type: paper, projection: {inertia_max_scale: 0.1}}\n",
                              "estimators[0].projection.inertia_max_scale: must exceed inertia_min_scale"),
     "estimators_not_list": ("estimators: {type: paper}\n", "estimators: expected a list of estimators"),
-    "sensor_type": ("sensors: {type: kalman}\n", "sensors.type: must be one of ['identity'], got 'kalman'"),
+    "sensor_type": ("sensors: {type: kalman}\n", "sensors.type: must be one of ['identity', 'realistic'], got 'kalman'"),
     "sensor_key": ("sensors: {type: identity, noise: 1.0}\n", "sensors.noise: unknown key"),
     "scale_and_inertia": ("vehicle:\n  perturbation: {inertia_scale: 1.2, inertia_kg_m2: [0.01, 0.01, 0.01]}\n",
                           "vehicle.perturbation.inertia_scale: not used when inertia_kg_m2 is given"),
@@ -308,7 +316,7 @@ def test_records_built_in_python_give_the_yaml_errors(case):
     (lambda: ProjectionSection(True, 0.5, 0.4), "ProjectionSection: inertia_max_scale: must exceed inertia_min_scale (0.5)"),
     (lambda: Bound(min=3, max=2), "Bound: min: min 3 exceeds max 2"),
     (lambda: PaperEstimatorSection(name="a/b"), "PaperEstimatorSection: name: must be usable as a folder name"),
-    (lambda: dataclasses.replace(Scenario(), sensors={"type": "gps"}), "Scenario: sensors.type: must be one of ['identity']"),
+    (lambda: dataclasses.replace(Scenario(), sensors={"type": "gps"}), "Scenario: sensors.type: must be one of ['identity', 'realistic']"),
 ])
 def test_every_construction_path_validates(build, expected):
     with pytest.raises(ScenarioError) as info:

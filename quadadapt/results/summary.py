@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from quadadapt.results import analysis
+from quadadapt.results.events import event_report
 from quadadapt.scenario import Bound, Scenario
 from quadadapt.sim.flight import FlightResult
 
@@ -128,6 +129,9 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         warnings.append(f"no offline fit: {offline.unavailable_reason}")
     if result.interrupted:
         warnings.append(f"interrupted at t = {result.sim_time_s:.3f} s ({result.interrupted}): the flight is incomplete")
+    if result.events:  # issue 11: the plant changed during the flight
+        warnings.append("the plant changed during the flight (events): the top-level truth is the vehicle at the end; "
+                        "the offline fit assumes one plant over the whole log")
     expectations = evaluate_expectations(scenario, metrics, diverged)
     expectations += _estimator_expectations(scenario, estimators, diverged)
     passed = all(e["passed"] for e in expectations) and not result.interrupted
@@ -189,6 +193,7 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         "estimators": estimators,
         "warnings": warnings,
         "expectations": expectations,
+        **({"events": event_report(result.events, log, scenario.simulation.duration_s)} if result.events else {}),
     })
 
 
@@ -254,6 +259,12 @@ def format_table(summary: dict[str, Any], recording: str | None) -> str:
         f"{summary['sim_time_s']:.2f} s simulated in {summary['wall_time_s']:.2f} s wall "
         f"({summary['sim_time_s'] / max(summary['wall_time_s'], 1e-9):.1f}x real time)"
     )
+    for event in summary.get("events", []):  # issue 11: per event, the control role's re-convergence
+        control = event["estimators"].get("control", {})
+        again = control.get("time_to_reconverge_2pct_s")
+        lines.append(f"event {event['type']} at {event['applied_at_s']:.3f} s: "
+                     + (f"re-converged within 2 % in {again:.2f} s" if again is not None else "not back within 2 %")
+                     + f", peak position error after {_fmt(event['peak_position_error_after_m'], '.3f')} m")
     for warning in summary.get("warnings", []):
         lines.append(f"warning: {warning}")
     failed = [e for e in summary["expectations"] if not e["passed"]]

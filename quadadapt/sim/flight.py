@@ -31,6 +31,7 @@ from quadadapt.sim import compiled
 from quadadapt.sim.compiled import run as compiled_run
 from quadadapt.sim.loop import ControlLoop
 from quadadapt.sim.monitor import divergence_reason
+from quadadapt.sim import plant_io
 from quadadapt.sim.recorder import LOG_COLUMNS, Recorder  # noqa: F401  (LOG_COLUMNS: public)
 
 
@@ -69,6 +70,7 @@ class FlightResult:
     # Every estimator's final answers, by name: role ("control"/"shadow"), log column,
     # inertia_kg_m2 (3,), and where the method has them ci95_kg_m2, products_kg_m2, torque_bias_nm.
     estimators: dict[str, dict] = field(default_factory=dict)
+    events: list = field(default_factory=list)  # applied events, with the truth after each
 
 
 def estimator_answers(control, shadows, j: int = 0) -> dict[str, dict]:
@@ -120,10 +122,15 @@ class Flight:
         self.law = build.control_law([scenario], FLOAT)
         self.estimator, self.shadows = build.estimators([scenario], [truth], FLOAT)
         self._w1_0, self._w2_0 = np.array(self.estimator.w1), np.array(self.estimator.inertia_kg_m2)
+        # Realism (sensors, actuation delay, wind, events): only when the scenario asks for it.
+        self.io = plant_io.PlantIO([scenario], plant_io.SinglePlant(self.vehicle, self.data), [truth], scalar=True) \
+            if plant_io.wants_plant_io([scenario]) else None
         recorder = Recorder(1, scenario.controls_per_log, self.law.mixer, truth.w1, truth.diag_kg_m2, self.estimator,
-                            self.shadows)
+                            self.shadows, extra_columns=None if self.io is None else self.io.log_columns())
         self.recorder = recorder
         self.loop = ControlLoop(self.law, self.estimator, self.shadows, recorder)
+        if self.io is not None:
+            self.loop.io, recorder.extra_source = self.io, self.io.log_values
         self._ref_t, self._ref = math.nan, None
         self._update_index = 0
         self._armed = False
@@ -158,6 +165,8 @@ class Flight:
             d.act[self.vehicle.rotor_act_adr] = per_rotor  # the motors spin at the thrust the start asks for
         mujoco.mj_forward(self.model, d)
         self.law.reset(quat[None], nu[None], self.trajectory(0.0).yaw_rad)
+        if self.io is not None:
+            self.io.reset(pos.tolist(), vel.tolist(), quat.tolist(), nu.tolist(), (float(per_rotor),) * 4)
 
     # ------------------------------------------------------------------ the callback
     def __call__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
@@ -249,7 +258,7 @@ class Flight:
     def optional_stages(self) -> dict[str, object]:
         """The flight's optional stages by name (None: absent). The compiled path implements none
         of them: a flight that has one flies the Python path. Add new stages here."""
-        return {name: getattr(self, name, None) for name in ("sensors", "wind", "events", "disturbances")}
+        return {name: getattr(self, name, None) for name in ("io", "sensors", "wind", "events", "disturbances")}
 
     def choose_path(self) -> str:
         """'compiled' or 'python' for this flight as it is now (see :mod:`quadadapt.sim.compiled`)."""
@@ -278,10 +287,12 @@ class Flight:
         return self._result(reason, at, time.perf_counter() - start, interrupted)
 
     def _fly_python(self, progress: Callable[[float], None] | None) -> tuple[str | None, float | None]:
-        model, data = self.model, self.data
+        model, data, io = self.model, self.data, self.io
         step, install, steps = mujoco.mj_step, mujoco.set_mjcb_control, self.steps_per_control
         with control_callback(self):
             for k in range(self.n_updates):
+                if io is not None:  # events, wind: applied at the start of the period
+                    io.before_period(data.time)
                 self._armed = True
                 install(self)  # the callback clears itself after the period's update
                 step(model, data, nstep=steps)
@@ -296,8 +307,12 @@ class Flight:
         return None, None
 
     def _result(self, reason: str | None, at: float | None, wall: float, interrupted: str | None = None) -> FlightResult:
-        data, q0 = self.data, self._q0
+        data, q0, io = self.data, self._q0, self.io
         final_error = float(np.linalg.norm(self.trajectory(data.time).pos_m - data.qpos[q0:q0 + 3]))
+        if io is not None and io.applied[0]:  # the truth at the end, read back from the edited model
+            self.vehicle.truth = io.plant.truth(0)
+        if io is not None and io.applied[0]:  # the truth at the end, read back from the edited model
+            self.vehicle.truth = io.plant.truth(0)
         return FlightResult(
             scenario=self.scenario,
             vehicle=self.vehicle,
@@ -315,6 +330,7 @@ class Flight:
             stats=self.recorder.stats(0, final_error),
             interrupted=interrupted,
             estimators=estimator_answers(self.estimator, self.shadows),
+            events=[] if io is None else io.applied[0],
         )
 
 
