@@ -273,6 +273,11 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         run_scenario(sweep.scenarios[i], out / "flights" / f"{i:05d}")
         print(f"full log of flight {i}: {out / 'flights' / f'{i:05d}'}")
     print(f"results: {out / 'results.csv'}")
+    failing = info["flights"] - info["statuses"].get("ok", 0)
+    if failing and not args.allow_failures:
+        print(f"{failing} of {info['flights']} flights did not meet their expectations (--allow-failures to exit 0)",
+              file=sys.stderr)
+        return EXIT_FAILED
     return EXIT_OK
 
 
@@ -397,6 +402,8 @@ def build_parser() -> argparse.ArgumentParser:
     where = sweep.add_mutually_exclusive_group()
     where.add_argument("--scheduler", help="address of a Dask scheduler")
     where.add_argument("--workers", type=int, help="start a local Dask cluster of N worker processes")
+    sweep.add_argument("--allow-failures", action="store_true",
+                       help="exit 0 even when some flights diverge or miss their expectations (default: exit 1)")
     sweep.add_argument("--full-logs", type=lambda v: [int(x) for x in v.split(",") if x], default=[],
                        help="comma-separated flight numbers to also fly alone with a full run folder")
     sweep.set_defaults(func=_cmd_sweep)

@@ -5,7 +5,8 @@ description: >
   noisy IMU with a noisy heading, position and velocity from a 100 Hz mocap (0.5 mm noise, 10 ms
   latency, differenced and low-passed velocity). The controller and the adaptive law see only these
   measurements; the log keeps the truth beside them. Tracking holds; the paper's law does not
-  identify: rate noise drives its estimates up to the projection bound.
+  identify: rate noise drives its estimates up to the projection bound, while IV in shadow on
+  the same signals ends within 1 %.
 seed: 0
 vehicle:
   perturbation:
@@ -42,6 +43,11 @@ logging:
   rerun: true
 sensors:
   type: realistic
+estimators:
+  # On the same noisy signals: instrumental variables stay unbiased (their instruments, the
+  # regressor one window earlier, are uncorrelated with this window's noise); RLS is attenuated.
+  - {type: iv, torque: lagged, expect_error_pct: {max: 1.0}}
+  - {type: rls, torque: lagged}
 expect:
   diverged: false
   # What this shows (honestly): tracking survives the sensors, identification does not. Gyro

@@ -139,7 +139,7 @@ def test_bad_sweep_files(tmp_path, capsys, text, fragment):
 def test_sweep_command_end_to_end(tmp_path, capsys):
     path = tmp_path / "tiny.yaml"
     path.write_text(SMALL.replace("chunk_size: 3", "chunk_size: 4"))
-    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--full-logs", "1"]) == 0
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--full-logs", "1", "--allow-failures"]) == 0
     out = capsys.readouterr().out
     assert "4 flights in" in out and "fraction" in out
     info = json.loads((tmp_path / "out" / "sweep.json").read_text())
@@ -195,3 +195,11 @@ def test_batch_threads_do_not_change_results(tiny):
     two = run_chunk(tiny.flights[:2], threads=2)
     for a, b in zip(one["summaries"], two["summaries"]):
         assert _numbers(a) == _numbers(b)
+
+
+def test_a_campaign_with_failing_flights_exits_1_unless_allowed(tmp_path, capsys):
+    """1 s flights cannot meet identify's 2 % bound: every flight fails its expectations."""
+    path = tmp_path / "tiny.yaml"
+    path.write_text(SMALL.replace("chunk_size: 3", "chunk_size: 4"))
+    assert main(["sweep", str(path), "--out", str(tmp_path / "a")]) == 1
+    assert "4 of 4 flights did not meet their expectations" in capsys.readouterr().err
