@@ -135,7 +135,7 @@ def plots_of_log(log: dict[str, np.ndarray], true_inertia: np.ndarray, true_w1: 
                 name = column[len("est_"):-len("_kg_m2")]
                 error = 100.0 * (log[column][:, i] - true_inertia[i]) / true_inertia[i]
                 series.append(Series(f"plots/estimators/{ix}/{name}", error, f"{name}, {ix} error (%)",
-                                     style.RUN_RGB[j % len(style.RUN_RGB)]))
+                                     style.ESTIMATOR_RGB[j % len(style.ESTIMATOR_RGB)]))
             estimator_plots.append(Plot(f"plots/estimators/{ix}", f"{ix} error by estimator (%)", series))
     tabs = {
         "Identification": identification,
@@ -152,7 +152,44 @@ def plots_of_log(log: dict[str, np.ndarray], true_inertia: np.ndarray, true_w1: 
     }
     if estimator_plots:
         tabs["Estimators"] = estimator_plots
+    realism = _realism_plots(log)
+    if realism:
+        tabs["Realism"] = realism
     return tabs
+
+
+def _realism_plots(log: dict[str, np.ndarray]) -> list[Plot]:
+    """What the controller saw beside the truth, and the plant's changing truth (the columns the
+    realism stage logs when a scenario has sensors, wind, events or an actuation delay)."""
+    plots = []
+    if "nu_meas_rad_s" in log:
+        series = []
+        for i, r in enumerate(RATES):
+            series.append(Series(f"plots/sensed_rates/{r}_true", log["nu_rad_s"][:, i], f"{r} true (rad/s)", style.AXIS_RGB[i], True))
+            series.append(Series(f"plots/sensed_rates/{r}", log["nu_meas_rad_s"][:, i], f"{r} measured (rad/s)", style.AXIS_RGB[i]))
+        plots.append(Plot("plots/sensed_rates", "Body rates: measured and true (rad/s)", series))
+    if "pos_meas_m" in log:
+        err = log["pos_meas_m"] - log["pos_m"]
+        plots.append(Plot("plots/mocap_error", "Position measurement error (m)",
+                          [Series(f"plots/mocap_error/{a}", err[:, i], f"{a} measured − true (m)", style.AXIS_RGB[i])
+                           for i, a in enumerate(AXES)]))
+    if "attitude_error_rad" in log:
+        plots.append(Plot("plots/attitude_error", "Attitude estimate error (rad)",
+                          [Series("plots/attitude_error/angle", log["attitude_error_rad"], "angle of the error rotation (rad)",
+                                  style.NEUTRAL_RGB)]))
+    if "gyro_bias_rad_s" in log:
+        plots.append(Plot("plots/gyro_bias", "Gyro bias, true (rad/s)",
+                          [Series(f"plots/gyro_bias/{r}", log["gyro_bias_rad_s"][:, i], f"{r} bias (rad/s)", style.AXIS_RGB[i])
+                           for i, r in enumerate(RATES)]))
+    if "wind_m_s" in log:
+        plots.append(Plot("plots/wind", "Wind velocity, world frame (m/s)",
+                          [Series(f"plots/wind/{a}", log["wind_m_s"][:, i], f"w_{a} (m/s)", style.AXIS_RGB[i])
+                           for i, a in enumerate(AXES)]))
+    if "true_inertia_kg_m2" in log and np.ptp(log["true_inertia_kg_m2"], axis=0).max(initial=0.0) > 0:
+        plots.append(Plot("plots/true_inertia", "True inertia over the flight (kg·m²)",
+                          [Series(f"plots/true_inertia/{ix}", log["true_inertia_kg_m2"][:, i], f"{ix} true (kg·m²)",
+                                  style.AXIS_RGB[i]) for i, ix in enumerate(INERTIA)]))
+    return plots
 
 
 def time_series_view(plot: Plot, t: np.ndarray, include_transient: bool, plot_px: float = 280.0) -> rrb.TimeSeriesView:

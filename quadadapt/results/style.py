@@ -18,6 +18,8 @@ TRANSIENT_S = 0.5
 # Tableau-like hues, colour-blind safe enough and distinct on dark and light backgrounds.
 AXIS_RGB = ((228, 26, 28), (77, 175, 74), (55, 126, 184))  # x/p/φ/Ix: red, y/q/θ/Iy: green, z/r/ψ/Iz: blue
 ROTOR_RGB = ((152, 78, 163), (255, 127, 0), (166, 86, 40), (247, 129, 191))
+# Shadow estimators beside the control-role one (drawn in the axis hue): hues no axis uses.
+ESTIMATOR_RGB = ((152, 78, 163), (255, 127, 0), (166, 86, 40), (247, 129, 191), (23, 190, 207), (188, 189, 34))
 NEUTRAL_RGB = (150, 150, 150)
 FLOWN_RGB = (255, 90, 60)
 DESIRED_RGB = (80, 160, 255)
