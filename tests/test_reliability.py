@@ -177,3 +177,57 @@ def test_dask_unreachable_scheduler_is_one_line_in_seconds(tmp_path):
     for bad in (["--workers", "0"], ["--scheduler", ""]):
         done = _cli(["sweep", "sweeps/small.yaml", *bad, "--out", str(tmp_path / "sw")])
         assert done.returncode == 2 and done.stderr.count("\n") == 1, done.stderr
+
+
+# ---------------------------------------------------------------------------- flying fuzz
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+FLIGHT_OUTCOMES: dict[str, int] = {}
+
+
+def _fly_mutated(data, tmp_path_factory, capsys):
+    """Mutated shipped scenarios, flown for a moment: a run folder with a strict summary (exit
+    0 or 1), or one line on stderr with exit 2; never a traceback."""
+    import yaml
+    from test_schema import _mutate
+
+    name = data.draw(st.sampled_from(["identify", "hover", "paper-transient", "excitation", "identify-realistic", "payload-drop"]))
+    doc = yaml.safe_load((REPO / "scenarios" / f"{name}.yaml").read_text())
+    doc = _mutate(doc, data, data.draw(st.integers(1, 3)))
+    if isinstance(doc, dict) and isinstance(doc.get("simulation"), dict):
+        doc["simulation"]["duration_s"] = 0.05  # flown for a moment, whatever else the mutation did
+    folder = tmp_path_factory.mktemp("fuzz")
+    path = folder / "s.yaml"
+    path.write_text(yaml.safe_dump(doc) if not isinstance(doc, str) else doc)
+    code = main(["run", str(path), "--out", str(folder / "run")])
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip() and not line.startswith(("warning:", "note:"))]
+    if code == 2:
+        assert len(lines) == 1 and lines[0].startswith("error: "), err[:2000]
+        FLIGHT_OUTCOMES["refused with one line"] = FLIGHT_OUTCOMES.get("refused with one line", 0) + 1
+    else:
+        assert code in (0, 1), (code, err[:2000])
+        summary = _strict(folder / "run" / "summary.json")
+        assert summary["status"] in ("ok", "expectations-failed", "diverged")
+        FLIGHT_OUTCOMES[summary["status"]] = FLIGHT_OUTCOMES.get(summary["status"], 0) + 1
+
+
+FLY = dict(deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+
+
+@settings(max_examples=60, **FLY)
+@given(data=st.data())
+def test_fuzz_a_mutated_scenario_flies_or_is_one_line_exit_2(data, tmp_path_factory, capsys):
+    _fly_mutated(data, tmp_path_factory, capsys)
+
+
+@pytest.mark.slow
+@settings(max_examples=600, **FLY)
+@given(data=st.data())
+def test_fuzz_many_mutated_scenarios_fly_or_are_one_line_exit_2(data, tmp_path_factory, capsys):
+    _fly_mutated(data, tmp_path_factory, capsys)
+
+
+def test_zz_print_flying_fuzz_outcomes():
+    print("flying fuzz outcomes:", FLIGHT_OUTCOMES)
