@@ -69,18 +69,21 @@ class Sweep:
                                         "batched; fly it alone")
 
 
-def run_chunk(flights: list[dict], threads: int = 1, measure_engine: bool = False) -> dict[str, Any]:
+def run_chunk(flights: list[dict], threads: int = 1, measure_engine: bool = False,
+              progress: Callable[[float], None] | None = None) -> dict[str, Any]:
     """Fly one chunk of raw scenarios as one batch; returns their summaries and counts. Runs in
     this process or on a Dask worker: it takes and returns plain data. ``measure_engine``: right
     after the chunk, in the same process and conditions, time the engine alone on a chunk of the
-    same size (an eighth of the flights' steps, at least 1000) for the chunk's fraction."""
+    same size (an eighth of the flights' steps, at least 1000) for the chunk's fraction.
+    ``progress(fraction)`` (local runs only) is told how much of the chunk is flown."""
     from quadadapt.sim.batch import BatchFlight
     from quadadapt.results.summary import build_summary
 
     scenarios = [parse_scenario(f, source=f["name"]) for f in flights]
     start = time.perf_counter()
     flight = BatchFlight(scenarios, nthread=threads)
-    results = flight.run()
+    n_updates = max(flight.n_updates, 1)
+    results = flight.run(None if progress is None else (lambda k: progress(min(k / n_updates, 1.0))))
     wall = time.perf_counter() - start
     summaries = [build_summary(r) for r in results]
     steps = int(sum(r.physics_steps for r in results))
@@ -136,14 +139,29 @@ def _row(index: int, params: dict, s: dict) -> dict[str, Any]:
     return row
 
 
-def _progress_bar(done: int, total: int, started: float) -> None:
-    width = 30
-    filled = int(width * done / max(total, 1))
-    elapsed = time.perf_counter() - started
-    sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} flights  {elapsed:6.1f} s")
-    if done >= total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
+class _FlightBar:
+    """Flights flown, with percentage and ETA (tqdm), on stderr and only on a terminal; a chunk
+    in this process moves it as its batch flies, a chunk on Dask when it returns."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, unit="flight", file=sys.stderr, leave=False, disable=not (enabled and sys.stderr.isatty()),
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total} flights [{elapsed}<{remaining}]",
+                        desc="sweep")
+        self.done = 0
+
+    def within(self, size: int) -> Callable[[float], None]:
+        def report(fraction: float) -> None:
+            self.bar.update(self.done + fraction * size - self.bar.n)
+        return report
+
+    def finished(self, size: int) -> None:
+        self.done += size
+        self.bar.update(self.done - self.bar.n)
+
+    def close(self) -> None:
+        self.bar.close()
 
 
 def run_sweep(
@@ -162,12 +180,12 @@ def run_sweep(
     total = len(sweep.flights)
     started = time.perf_counter()
     summaries: list[dict | None] = [None] * total
-    done = 0
-    report: Callable[[int], None] = (lambda n: _progress_bar(n, total, started)) if progress else (lambda n: None)
+    bar = _FlightBar(total, progress)
     payloads = [[sweep.flights[i] for i in ids] for ids in chunks]
     chunk_walls, steps, fractions, engine_rates, paths = [], 0, [], [], set()
     if client is None:
-        completed = ((ids, run_chunk(payload, sweep.threads, measure_engine)) for ids, payload in zip(chunks, payloads))
+        completed = ((ids, run_chunk(payload, sweep.threads, measure_engine, bar.within(len(ids))))
+                     for ids, payload in zip(chunks, payloads))
     else:
         from distributed import as_completed
 
@@ -184,8 +202,8 @@ def run_sweep(
         if "engine_sim_steps_per_s" in result:  # measured beside this chunk, on its worker
             engine_rates.append(result["engine_sim_steps_per_s"])
             fractions.append(result["physics_steps"] / result["wall_s"] / result["engine_sim_steps_per_s"])
-        done += len(ids)
-        report(done)
+        bar.finished(len(ids))
+    bar.close()
     flying_wall = time.perf_counter() - started
 
     rows = []
