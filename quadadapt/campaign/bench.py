@@ -164,6 +164,15 @@ def bench_sweep(path: str | Path, flights: int | None, duration_s: float | None,
     return out
 
 
+def _bar(items: list) -> Any:
+    """Progress over the scenarios benched (percentage, ETA), on stderr and only on a terminal."""
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(items, desc="bench", unit="scenario", leave=False, file=sys.stderr, disable=not sys.stderr.isatty())
+
+
 def run_bench(scenarios: list[Scenario], duration_s: float | None = None, rounds: int = 3, path: str = "both",
               sweep: str | None = None, flights: int | None = None, sweep_duration_s: float | None = None) -> dict[str, Any]:
     paths, missing = available_paths(path)
@@ -171,7 +180,7 @@ def run_bench(scenarios: list[Scenario], duration_s: float | None = None, rounds
         "machine": {"platform": platform.platform(), "processor": platform.processor(), "python": platform.python_version(),
                     "mujoco": mujoco.__version__, "numpy": np.__version__},
         "paths": paths, "compiled_unavailable": missing,
-        "results": [bench_scenario(s, duration_s, rounds, paths) for s in scenarios],
+        "results": [bench_scenario(s, duration_s, rounds, paths) for s in _bar(scenarios)],
     }
     if sweep is not None:
         report["sweep"] = bench_sweep(sweep, flights, sweep_duration_s, rounds, paths)
