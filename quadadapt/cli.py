@@ -332,7 +332,7 @@ def _cmd_schema(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="quadadapt", description="A MuJoCo testbed for adaptive quadrotor control with online inertia identification.",
-                     epilog="Exit status: 0 expectations hold, 1 they do not, 2 bad input.")
+                     epilog="Exit status: 0 expectations hold, 1 they do not (or a campaign has failing flights), 2 bad input, 130/143 interrupted (SIGINT/SIGTERM).")
     parser.add_argument("--version", action="version", version=_version(), help="print the versions of quadadapt, mujoco and rerun-sdk, and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     run = sub.add_parser("run", help="fly a scenario and write a run folder")
