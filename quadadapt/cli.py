@@ -243,6 +243,32 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_benchmark(args: argparse.Namespace) -> int:
+    from quadadapt.campaign.benchmark import load_suite, run_benchmark
+    from quadadapt.campaign.sweep import dask_client
+
+    chosen = [x.strip() for x in args.estimators.split(",") if x.strip()] if args.estimators is not None else None
+    suite = load_suite(args.suite, quick=args.quick, estimators=chosen)
+    out = Path(args.out) if args.out else Path("runs") / f"benchmark-{suite.name}{'-quick' if args.quick else ''}"
+    distributed = args.scheduler is not None or args.workers is not None
+    cases = len(suite.cases)
+    print(f"benchmark {suite.name}{' (--quick)' if args.quick else ''}: {cases} cases x {suite.resolved['seeds']['count']} seeds, "
+          f"{len(suite.flights)} flights, estimators {', '.join(suite.estimator_names)}" + (" on Dask" if distributed else ""),
+          flush=True)
+    client = dask_client(args.scheduler, args.workers) if distributed else None
+    try:
+        board = run_benchmark(suite, out, client=client)
+    finally:
+        if client is not None:
+            cluster = getattr(client, "cluster", None)
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    print((out / "scoreboard.md").read_text())
+    print(f"{board['run']['flights']} flights in {board['run']['wall_time_s']:.1f} s wall; scoreboard: {out / 'scoreboard.md'}")
+    return EXIT_OK
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from quadadapt.results.run_folder import run_scenario
     from quadadapt.campaign.sweep import Sweep, dask_client, run_sweep
@@ -400,6 +426,17 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--full-logs", type=lambda v: [int(x) for x in v.split(",") if x], default=[],
                        help="comma-separated flight numbers to also fly alone with a full run folder")
     sweep.set_defaults(func=_cmd_sweep)
+    benchmark = sub.add_parser("benchmark", help="the online inertia-identification benchmark: a suite of cases x seeds, "
+                                                 "every estimator on the same flights, a scoreboard")
+    benchmark.add_argument("suite", nargs="?", help="suite file, or the name of a shipped suite (default: standard)")
+    benchmark.add_argument("--estimators", help="comma-separated: suite entries' names, zoo types (rls, iv, ...), or "
+                                                "module:Class / file.py:Class (default: the suite's list)")
+    where = benchmark.add_mutually_exclusive_group()
+    where.add_argument("--scheduler", help="address of a Dask scheduler")
+    where.add_argument("--workers", type=int, help="start a local Dask cluster of N worker processes")
+    benchmark.add_argument("--quick", action="store_true", help="the suite's quick form (fewer seeds, shorter flights)")
+    benchmark.add_argument("--out", help="output folder (default: runs/benchmark-<suite>[-quick])")
+    benchmark.set_defaults(func=_cmd_benchmark)
     scenarios = sub.add_parser("scenarios", help="list the shipped scenarios, one line each")
     scenarios.set_defaults(func=_cmd_scenarios)
     validate = sub.add_parser("validate", help="check scenario files without flying them")

@@ -71,7 +71,11 @@ def _old_module(name: str):
     return module
 
 
-@pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
+# The realism scenarios (issue 11) use sections the old parser never had.
+OLD_SCENARIOS = [p for p in SCENARIOS if p.stem in ("circle", "hover", "identify", "paper")]  # what the old parser read
+
+
+@pytest.mark.parametrize("path", OLD_SCENARIOS, ids=[p.stem for p in OLD_SCENARIOS])
 def test_shipped_scenarios_load_to_the_values_of_the_old_parser(path):
     old = _old_module("scenario")
     before, after = old.load_scenario(path), load_scenario(path)
@@ -118,11 +122,13 @@ def test_shipped_sweeps_expand_to_the_flights_of_the_old_parser():
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=[p.stem for p in SCENARIOS])
 def test_dump_loads_back_equal(path, tmp_path):
-    scenario = load_scenario(path).replace({"estimators": [{"type": "paper", "name": "slow", "gamma1": 1.0}]})
+    base = load_scenario(path)
+    extra = {"type": "paper", "name": "slow", "gamma1": 1.0}
+    scenario = base.replace({"estimators": [*(to_plain(e) for e in base.estimators), extra]})
     copy = tmp_path / "resolved.yaml"
     copy.write_text(dump_scenario(scenario))
     assert load_scenario(copy) == scenario
-    assert scenario.estimators[0].gamma1 == 1.0 and scenario.estimators[0].projection == ProjectionSection()
+    assert scenario.estimators[-1].gamma1 == 1.0 and scenario.estimators[-1].projection == ProjectionSection()
 
 
 # ---------------------------------------------------------------------------- one-line errors
@@ -131,7 +137,7 @@ BAD_SCENARIOS = {
     "yaml_1_1_float": ("simulation: {timestep_s: 1e-4}\n", "write 1.0e-4"),
     "estimator_typo": ("estimators:\n  - {type: paper}\n  - {type: paper, name: b, gama1: 3}\n",
                        "estimators[1].gama1: unknown key; did you mean 'gamma1'?"),
-    "estimator_type": ("estimators:\n  - {type: papr}\n", "estimators[0].type: must be one of ['paper', 'rls', 'iv', 'composite', 'concurrent', 'drem'], got 'papr' (did you mean 'paper'?)"),
+    "estimator_type": ("estimators:\n  - {type: papr}\n", "estimators[0].type: must be one of ['paper', 'rls', 'iv', 'composite', 'concurrent', 'drem', 'custom'], got 'papr' (did you mean 'paper'?)"),
     "estimator_no_type": ("estimators:\n  - {name: x}\n", "estimators[0].type: missing"),
     "estimator_names": ("estimators:\n  - {type: paper}\n  - {type: paper}\n", "estimators[1].name: 'paper' is already the name of estimators[0]"),
     "estimator_bound": ("estimators:\n  - {type: paper, gamma2: 0}\n", "estimators[0].gamma2: must be > 0, got 0.0"),

@@ -45,6 +45,14 @@ def _vec(rows: Sequence[Sequence[float]], xp) -> tuple:
     return tuple(_stack([r[i] for r in rows], xp) for i in range(3))
 
 
+def _per_flight(rows: Sequence[Sequence[float]], xp) -> tuple:
+    """Like :func:`_vec`, but for a batch one (N,) array per component even when every flight
+    holds the same value: an estimator sizes its per-flight state from what it is reset with."""
+    if xp is FLOAT:
+        return _vec(rows, xp)
+    return tuple(np.array([r[i] for r in rows], dtype=float) for i in range(3))
+
+
 def law_gains(scenarios: Sequence[Scenario], xp=FLOAT) -> ControlLawGains:
     """The control law's gains of one scenario (FLOAT) or stacked for a batch (ARRAY)."""
     c = [s.controller for s in scenarios]
@@ -95,6 +103,20 @@ def _zoo_estimator(section, scenario: Scenario) -> Estimator:
     return est
 
 
+def custom_estimator(section) -> Estimator:
+    """A user's estimator class (``type: custom``) built with its params."""
+    from quadadapt.errors import ScenarioError
+    from quadadapt.estimators.zoo import load_estimator_class
+
+    cls = load_estimator_class(section.class_path)
+    try:
+        est = cls(**section.params)
+    except Exception as exc:  # noqa: BLE001 - the user's constructor: one line naming it
+        raise ScenarioError(f"estimators: {section.name}: {section.class_path}(**params) failed: {type(exc).__name__}: {exc}") from None
+    est.name = section.name
+    return est
+
+
 def estimators(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=FLOAT) -> tuple[Estimator, list[Estimator]]:
     """(the control-role estimator, the shadow estimators), each reset to its starting
     estimates. Every flight of a batch shares the estimators section (checked by the batch)."""
@@ -105,9 +127,11 @@ def estimators(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=
     for i, section in enumerate(first.estimators):
         if section.type == "paper":
             est = PaperLaw(paper_params(scenarios, xp, [s.estimators[i] for s in scenarios]), xp, name=section.name)
+        elif section.type == "custom":
+            est = custom_estimator(section)
         else:
             est = _zoo_estimator(section, first)
-        est.reset(_vec([w1 for w1, _ in plain], xp), _vec([w2 for _, w2 in plain], xp))
+        est.reset(_per_flight([w1 for w1, _ in plain], xp), _per_flight([w2 for _, w2 in plain], xp))
         built[section.name] = est
     chosen = first.controller.estimator
     if chosen in built:

@@ -415,6 +415,25 @@ class DREMEstimatorSection(_RegressionOptions):
     extension_forgetting_1_s: Num(ge=0, le=1e6) = 0.5
 
 
+def _class_path(value: Any) -> Any:
+    if not isinstance(value, str) or value.count(":") != 1 or not all(part.strip() for part in value.split(":")):
+        raise fail(f"expected module:Class (a dotted module or a .py file, a colon, the class name), got {short(value)}")
+    return value
+
+
+@record
+class CustomEstimatorSection(_Record):
+    """A user's estimator: a class implementing quadadapt.estimators.base.Estimator, imported from
+    ``class_path`` (``package.module:Class`` or ``path/to/file.py:Class``) and built as
+    ``Class(**params)`` when the flight is built (estimators/zoo.py, load_estimator_class)."""
+
+    type: Literal["custom"] = "custom"
+    name: SafeName = "custom"
+    class_path: Annotated[str, BeforeValidator(_class_path)] = "module:Class"
+    params: dict[str, Any] = dataclasses.field(default_factory=dict)
+    expect_error_pct: Section(Bound, optional=True) | None = None
+
+
 @record
 class IdentitySensorSection(_Record):
     """The controller and estimators read the plant's true state (today's behaviour)."""
@@ -424,7 +443,7 @@ class IdentitySensorSection(_Record):
 
 # A new member: one record class above with ``type: Literal["..."]``, and its name in one of these.
 ESTIMATOR_TYPES = (PaperEstimatorSection, RLSEstimatorSection, IVEstimatorSection, CompositeEstimatorSection,
-                   ConcurrentEstimatorSection, DREMEstimatorSection)
+                   ConcurrentEstimatorSection, DREMEstimatorSection, CustomEstimatorSection)
 SENSOR_TYPES = (IdentitySensorSection,)
 EstimatorSection = TaggedUnion(ESTIMATOR_TYPES)
 SensorSection = TaggedUnion(SENSOR_TYPES, default="identity")

@@ -95,9 +95,10 @@ class BatchFlight:
         if not scenarios:
             raise ScenarioError("sweep: no flights")
         check_batchable(scenarios)
+        # A CoM offset is one value per batch (check_batchable): the base model carries it.
         for i, s in enumerate(scenarios):
-            if any(s.vehicle.perturbation.products_kg_m2) or any(s.vehicle.perturbation.com_offset_m):
-                raise ScenarioError(f"sweep: flight {i}: products of inertia and CoM offsets are not batched; fly it alone")
+            if any(s.vehicle.perturbation.products_kg_m2):
+                raise ScenarioError(f"sweep: flight {i}: products of inertia are not batched; fly it alone")
         self.scenarios = scenarios
         n = self.n = len(scenarios)
         base = scenarios[0]

@@ -1,0 +1,1 @@
+"""Package data: the shipped benchmark suites (``quadadapt benchmark`` runs ``standard`` by default)."""

@@ -1,0 +1,62 @@
+# The standard online inertia-identification suite (quadadapt benchmark). A case is a path x a
+# condition; each case is flown once per seed with every estimator in the shadow role beside the
+# paper's law (control role), and once per seed by the fixed-true baseline (the same controller
+# with the true inertia) for the tracking cost. A condition is a mapping of scenario overrides
+# merged into the base (after the path's): a new condition is one entry.
+name: standard
+description: >
+  identify's vehicle (true inertia +40 / +30 / -30 % of the nominal) and gains on five paths
+  (identify's Lissajous, a figure-8, the designed excitation manoeuvre, hover, a circle) under
+  three conditions (ideal rotors; limited rotors with 20 ms lag; the same with a 1 cm CoM offset),
+  10 seeds each (seed and initial body-rate kick vary), 10 s flights.
+base:
+  vehicle:
+    perturbation: {inertia_scale: [1.4, 1.3, 0.7]}
+  controller:
+    kp: [4.0, 4.0, 6.0]
+    kd: [3.0, 3.0, 4.0]
+    k_eta: [8.0, 8.0, 6.0]
+    alpha: 80.0
+    gamma1: 30.0
+    gamma2: 0.1
+  simulation: {integrator: rk4, timestep_s: 0.0005, control_rate_hz: 1000, duration_s: 10}
+  logging: {rate_hz: 100, rerun: false}
+paths:
+  lissajous:
+    trajectory: {type: lissajous, center_m: [0, 0, 1], amplitude_m: [1.0, 0.6, 0.2], frequency_hz: [0.2, 0.4, 0.3],
+                 yaw: {type: sine, amplitude_rad: 1.0, period_s: 4.0}}
+  figure8:
+    trajectory: {type: figure8, center_m: [0, 0, 1], amplitude_m: [1.2, 0.8, 0.3], period_s: 8.0,
+                 yaw: {type: sine, amplitude_rad: 1.2, period_s: 5.0}}
+  excitation:
+    trajectory: {type: excitation, center_m: [0, 0, 1.5]}
+  hover:
+    trajectory: {type: hover, center_m: [0, 0, 1]}
+  circle:
+    trajectory: {type: circle, center_m: [0, 0, 1], radius_m: 1.0, period_s: 4.0}
+conditions:
+  ideal:
+    rotors: {mode: ideal}
+  lag20:
+    rotors: {mode: limited, thrust_to_weight: 2.5, tau_m_s: 0.02}
+  com-offset:
+    rotors: {mode: limited, thrust_to_weight: 2.5, tau_m_s: 0.02}
+    vehicle: {perturbation: {com_offset_m: [0.01, 0.0, 0.0]}}
+seeds:
+  count: 10
+  first: 0
+  random_body_rates_rad_s: [0.1, 0.5]   # spread linearly over the seeds
+# Every estimator runs in the shadow role (the paper's law flies the vehicle and is scored as the
+# control-role entry "paper"). One configuration each, the same in every case: the lag model and
+# the constant torque-bias term (a CoM offset is in the suite). A user's class: "module:Class" or
+# {type: custom, name: NAME, class_path: module:Class, params: {...}}.
+estimators:
+  - {type: rls, torque: lagged, bias: true}
+  - {type: iv, torque: lagged, bias: true}
+  - {type: composite, torque: lagged, bias: true}
+  - {type: concurrent, torque: lagged, bias: true}
+  - {type: drem, torque: lagged, bias: true}
+baseline: fixed-true
+quick: {seeds: 3, duration_s: 2}
+chunk_size: 50
+threads: 1

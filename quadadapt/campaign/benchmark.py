@@ -1,0 +1,589 @@
+"""``quadadapt benchmark [SUITE]``: the online inertia-identification benchmark.
+
+A suite file (``benchmarks/standard.yaml`` is the shipped one) names a base scenario, *paths*
+and *conditions* (each a named mapping of scenario overrides, merged into the base in that
+order: a new condition is one entry), *seeds* (each flight of a case differs in ``seed`` and
+``initial_state.random_body_rates_rad_s``) and the *estimators*. Every flight of a case carries
+every estimator in the shadow role while the paper's law flies the vehicle (so all estimators
+see identical flights; the paper's law is scored as the control-role entry ``paper``), and each
+case and seed is flown once more by the ``fixed-true`` baseline (the same controller knowing the
+true inertia) for the tracking cost.
+
+Flights are grouped into batches of flights that share what one ``mujoco.batch`` must share
+(:func:`quadadapt.sim.batch.check_batchable`), cut into chunks of ``chunk_size``, and flown in
+this process or as Dask tasks; the chunks do not depend on where they run, so the scoreboard is
+the same locally and on Dask. Scores are computed by :mod:`quadadapt.results.scores` from the
+per-flight summaries and error series. Output folder::
+
+    scoreboard.json   every score, per case and estimator, and the overall numbers
+    scoreboard.md     the results tables
+    scoreboard.csv    one row per case and estimator
+    figures/          error against time per case (median and 10-90 % band over seeds, per
+                      estimator and axis), heatmap.png (case x estimator)
+    suite.yaml        the suite as resolved (after --quick and --estimators)
+    flights/NAME/     summary.json and scenario.yaml of every flight (quadadapt compare reads them)
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import dataclasses
+import json
+import math
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+import yaml
+from pydantic import BeforeValidator, TypeAdapter, ValidationError
+
+from quadadapt.config.fields import Choice, Int, Num, SafeName, Section, Str, fail, record, render, short
+from quadadapt.config.loading import read_yaml
+from quadadapt.config.schema import _Record, dump_scenario, parse_scenario, to_plain
+from quadadapt.errors import ScenarioError
+from quadadapt.results import scores
+
+SERIES_HZ = 10.0  # error-against-time series kept per flight (figures, re-convergence)
+
+
+def suite_dir() -> Path:
+    """Folder of the shipped suites (package data ``quadadapt.benchmarks``; in a checkout whose
+    installed mapping points elsewhere, the repository's ``benchmarks/``)."""
+    try:
+        return Path(str(resources.files("quadadapt.benchmarks")))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent.parent / "benchmarks"
+
+
+def find_suite(name_or_path: str | None) -> Path:
+    if name_or_path is None:
+        return suite_dir() / "standard.yaml"
+    path = Path(name_or_path)
+    if path.exists() or path.suffix or len(path.parts) > 1:
+        return path
+    return suite_dir() / f"{name_or_path}.yaml"
+
+
+# ---------------------------------------------------------------------------- the suite file
+def _mapping(what: str):
+    def check(value: Any) -> Any:
+        if value is None:
+            return {}
+        if not isinstance(value, dict):
+            raise fail(f"expected a mapping{what}, got {type(value).__name__} {short(value)}")
+        return value
+
+    return check
+
+
+def _named_overrides(value: Any) -> Any:
+    if not isinstance(value, dict) or not value:
+        raise fail("expected a non-empty mapping of names to scenario overrides")
+    for k, v in value.items():
+        if not isinstance(v, dict):
+            raise fail(f"expected a mapping of scenario overrides, got {type(v).__name__} {short(v)}", str(k))
+    return value
+
+
+def _base(value: Any) -> Any:
+    if not isinstance(value, (str, dict)):
+        raise fail(f"expected a scenario file (relative to the suite file) or a scenario mapping, got {short(value)}")
+    return value
+
+
+def _estimator_entries(value: Any) -> Any:
+    if value is None:
+        return []
+    if not isinstance(value, list) or not all(isinstance(e, (str, dict)) for e in value):
+        raise fail("expected a list of estimators: names (rls, iv, ...), module:Class, or scenario estimator entries")
+    return value
+
+
+@record
+class SeedsSection(_Record):
+    count: Int(ge=1, le=10_000) = 10
+    first: Int(ge=0, le=2**62) = 0
+    random_body_rates_rad_s: tuple[Num(ge=0, le=100), Num(ge=0, le=100)] = (0.1, 0.5)  # spread over the seeds
+
+
+@record
+class QuickSection(_Record):
+    seeds: Int(ge=1, le=10_000) = 3
+    duration_s: Num(gt=0, le=1e5) = 2.0
+
+
+@record
+class SuiteFile(_Record):
+    """A benchmark suite: base x paths x conditions x seeds, and the estimators."""
+
+    name: SafeName | None = None
+    description: Str(10_000) = ""
+    base: Annotated[Any, BeforeValidator(_base)] = dataclasses.field(default_factory=dict)
+    overrides: Annotated[dict[str, Any], BeforeValidator(_mapping(" of scenario keys to values"))] = dataclasses.field(default_factory=dict)
+    paths: Annotated[dict[SafeName, dict[str, Any]], BeforeValidator(_named_overrides)] = dataclasses.field(default_factory=dict)
+    conditions: Annotated[dict[SafeName, dict[str, Any]], BeforeValidator(_named_overrides)] = dataclasses.field(default_factory=dict)
+    seeds: Section(SeedsSection) = dataclasses.field(default_factory=SeedsSection)
+    estimators: Annotated[list, BeforeValidator(_estimator_entries)] = dataclasses.field(default_factory=list)
+    baseline: Choice("fixed-true", "none") = "fixed-true"
+    quick: Section(QuickSection) = dataclasses.field(default_factory=QuickSection)
+    chunk_size: Int(ge=1, le=100_000) = 50
+    threads: Int(ge=1, le=1024) = 1
+
+
+_SUITE = TypeAdapter(SuiteFile)
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in extra.items():
+        out[key] = _merge(out.get(key, {}), value) if isinstance(value, dict) and isinstance(out.get(key), dict) else copy.deepcopy(value)
+    return out
+
+
+def resolve_estimators(entries: list, chosen: list[str] | None = None) -> list[dict]:
+    """Scenario ``estimators:`` entries from the suite's list, or from ``--estimators`` names:
+    a name of a suite entry, a zoo type (``rls``: its defaults), or ``module:Class`` /
+    ``file.py:Class`` (a user's class, entry type ``custom``). ``paper`` is always the control-role
+    entry, so it is not listed here."""
+    from quadadapt.estimators.zoo import ZOO
+
+    def entry(item: Any) -> dict:
+        if isinstance(item, dict):
+            return copy.deepcopy(item)
+        if ":" in item:
+            return {"type": "custom", "name": item.rpartition(":")[2].lower(), "class_path": item}
+        if item in ZOO:
+            return {"type": item}
+        raise ScenarioError(f"estimators: unknown estimator {item!r}; give a suite entry's name, one of "
+                            f"{', '.join(sorted(ZOO))}, or module:Class")
+
+    suite = [entry(e) for e in entries]
+    by_name = {e.get("name", e.get("type")): e for e in suite}
+    if chosen is None:
+        out = suite
+    else:
+        out = [copy.deepcopy(by_name[c]) if c in by_name else entry(c) for c in chosen if c != "paper"]
+    names = [e.get("name", e.get("type")) for e in out]
+    for n in names:
+        if n == "paper" or names.count(n) > 1:
+            raise ScenarioError(f"estimators: {n!r} {'is the control-role entry' if n == 'paper' else 'is given twice'}; "
+                                "give each estimator a unique name")
+    return out
+
+
+@dataclasses.dataclass
+class Suite:
+    """A parsed suite and its flights (each a validated scenario, plain data for a chunk)."""
+
+    file: SuiteFile
+    name: str
+    path: Path
+    quick: bool
+    estimators: list[dict]  # the scenario entries every flight carries
+    resolved: dict  # the suite as resolved (suite.yaml)
+    flights: list[dict]  # {"name", "case", "path", "condition", "seed", "kind": flight|baseline, "raw"}
+
+    @property
+    def cases(self) -> list[tuple[str, str]]:
+        return [(p, c) for p in self.file.paths for c in self.file.conditions]
+
+    @property
+    def estimator_names(self) -> list[str]:
+        return ["paper", *[e.get("name", e.get("type")) for e in self.estimators]]
+
+
+def parse_suite(raw: Any, source: str = "suite") -> SuiteFile:
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{source}: expected a mapping")
+    try:
+        return _SUITE.validate_python(raw)
+    except ValidationError as exc:
+        raise ScenarioError(f"{source}: {render(exc, SuiteFile)}") from None
+
+
+def load_suite(name_or_path: str | None = None, *, quick: bool = False, estimators: list[str] | None = None) -> Suite:
+    """Read, resolve and expand a suite; every failure is one :class:`ScenarioError` line."""
+    path = find_suite(name_or_path)
+    if not path.is_file():
+        raise ScenarioError(f"benchmark: no such suite file {path} (shipped: "
+                            f"{', '.join(p.stem for p in sorted(suite_dir().glob('*.yaml')))})")
+    raw = read_yaml(path, "suite")
+    suite = parse_suite({} if raw is None else raw, str(path))
+    try:
+        return expand(suite, path, quick=quick, estimators=estimators)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
+
+
+def expand(suite: SuiteFile, path: Path, *, quick: bool = False, estimators: list[str] | None = None) -> Suite:
+    if not suite.paths or not suite.conditions:
+        raise ScenarioError("a suite needs at least one path and one condition")
+    if isinstance(suite.base, str):
+        base_path = (path.parent / suite.base).resolve()
+        base = read_yaml(base_path, "scenario") if base_path.is_file() else None
+        if not isinstance(base, dict):
+            raise ScenarioError(f"base: {base_path}: not a scenario file")
+    else:
+        base = copy.deepcopy(suite.base)
+    base = _merge(base, suite.overrides)
+    entries = resolve_estimators(suite.estimators, estimators)
+    for e in entries:  # a user's class: import it now, so that a wrong path fails before any flight
+        if e.get("type") == "custom" and isinstance(e.get("class_path"), str):
+            from quadadapt.estimators.zoo import load_estimator_class
+
+            load_estimator_class(e["class_path"])
+    count = suite.quick.seeds if quick else suite.seeds.count
+    lo, hi = suite.seeds.random_body_rates_rad_s
+    rates = [lo] if count == 1 else [lo + (hi - lo) * i / (count - 1) for i in range(count)]
+    name = suite.name or path.stem
+    flights: list[dict] = []
+    for path_name, path_over in suite.paths.items():
+        for cond_name, cond_over in suite.conditions.items():
+            case = f"{path_name}/{cond_name}"
+            case_raw = _merge(_merge(base, path_over), cond_over)
+            for k in range(count):
+                seed = suite.seeds.first + k
+                raw = _merge(case_raw, {"seed": seed, "initial_state": {"random_body_rates_rad_s": rates[k]},
+                                        "logging": {"rerun": False}})
+                if quick:
+                    raw = _merge(raw, {"simulation": {"duration_s": suite.quick.duration_s}})
+                kinds = [("flight", {"controller": {"estimator": "paper", "variant": "adaptive"}}, entries)]
+                if suite.baseline != "none":
+                    kinds.append(("baseline", {"controller": {"estimator": "paper", "variant": suite.baseline}}, []))
+                for kind, over, ests in kinds:
+                    r = _merge(raw, over)
+                    r["estimators"] = copy.deepcopy(ests)
+                    r["name"] = f"{path_name}-{cond_name}-s{seed}" + ("-" + suite.baseline if kind == "baseline" else "")
+                    try:
+                        parse_scenario(r, source=f"case {case}, seed {seed}" + (f" ({suite.baseline})" if kind == "baseline" else ""))
+                    except ScenarioError as exc:
+                        raise ScenarioError(str(exc)) from None
+                    flights.append({"name": r["name"], "case": case, "path": path_name, "condition": cond_name,
+                                    "seed": seed, "kind": kind, "raw": r})
+    resolved = {**to_plain(suite), "name": name, "estimators": entries, "base": base}
+    resolved["seeds"] = {**resolved["seeds"], "count": count}
+    if quick:
+        resolved["overrides"] = _merge(resolved["overrides"], {"simulation": {"duration_s": suite.quick.duration_s}})
+    resolved["resolved"] = {"quick": quick, "seeds": [suite.seeds.first + k for k in range(count)],
+                            "random_body_rates_rad_s": rates, "flights": len(flights)}
+    return Suite(suite, name, path, quick, entries, resolved, flights)
+
+
+# ---------------------------------------------------------------------------- flying
+def chunks(suite: Suite) -> list[list[int]]:
+    """Flight indices grouped by what one batch must share (in order of first appearance), cut
+    into chunks of ``chunk_size``: the same chunks wherever they are flown."""
+    from quadadapt.sim.batch import _shared_part
+
+    groups: dict[str, list[int]] = {}
+    for i, f in enumerate(suite.flights):
+        key = json.dumps(_shared_part(to_plain(parse_scenario(f["raw"], source=f["name"]))), sort_keys=True, default=str)
+        groups.setdefault(key, []).append(i)
+    size = suite.file.chunk_size
+    return [ids[j:j + size] for ids in groups.values() for j in range(0, len(ids), size)]
+
+
+def _series(result, step: int) -> dict[str, Any]:
+    log = result.log
+    t = np.asarray(log["t_s"])[::step]
+    truth = result.vehicle.truth.diag_kg_m2
+    if "true_inertia_kg_m2" in log:  # a plant that changes during the flight (events): the truth at each sample
+        truth = np.asarray(log["true_inertia_kg_m2"])[::step]
+    out = {}
+    for name, e in result.estimators.items():
+        col = log.get(e["log_column"])
+        if col is not None:
+            out[name] = ((np.asarray(col)[::step] - truth) / truth * 100.0).tolist()
+    return {"t_s": t.tolist(), "error_pct": out}
+
+
+def fly_chunk(flights: list[dict], threads: int = 1, series_hz: float = SERIES_HZ) -> list[dict]:
+    """Fly one chunk of raw scenarios as one batch (alone, one by one, where a batch refuses
+    them); per flight its summary and error series. Plain data in and out (Dask tasks)."""
+    from quadadapt.results.summary import build_summary
+    from quadadapt.sim.batch import BatchFlight
+    from quadadapt.sim.flight import Flight
+
+    scenarios = [parse_scenario(f, source=f["name"]) for f in flights]
+    try:
+        results = BatchFlight(scenarios, nthread=threads).run()
+    except ScenarioError:  # something a batch does not fly (products of inertia, ...)
+        results = [Flight(s).run() for s in scenarios]
+    out = []
+    for s, r in zip(scenarios, results):
+        step = max(1, int(round(s.logging.rate_hz / series_hz)))
+        summary = build_summary(r)
+        summary["wall_time_s"] = None  # a flight in a batch has no wall time of its own
+        out.append({"summary": summary, "series": _series(r, step)})
+    return out
+
+
+def fly(suite: Suite, client=None, progress: bool = True) -> tuple[list[dict], dict[str, Any]]:
+    """Every flight's {"summary", "series"} in the suite's order, and timings."""
+    groups = chunks(suite)
+    payloads = [[suite.flights[i]["raw"] for i in ids] for ids in groups]
+    results: list[dict | None] = [None] * len(suite.flights)
+    started = time.perf_counter()
+    done = 0
+
+    def report() -> None:
+        if progress:
+            sys.stderr.write(f"\r{done}/{len(suite.flights)} flights  {time.perf_counter() - started:6.1f} s")
+            if done == len(suite.flights):
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    if client is None:
+        completed = ((ids, fly_chunk(p, suite.file.threads)) for ids, p in zip(groups, payloads))
+    else:
+        from distributed import as_completed
+
+        futures = client.map(fly_chunk, payloads, [suite.file.threads] * len(payloads), pure=False, retries=3)
+        where = {f.key: ids for f, ids in zip(futures, groups)}
+        completed = ((where[f.key], f.result()) for f in as_completed(futures))
+    for ids, out in completed:
+        for i, r in zip(ids, out):
+            results[i] = r
+        done += len(ids)
+        report()
+    return results, {"flying_wall_time_s": time.perf_counter() - started, "chunks": len(groups)}
+
+
+# ---------------------------------------------------------------------------- scoring
+def scoreboard(suite: Suite, results: list[dict]) -> dict[str, Any]:
+    """Every score, from the flights' summaries and series (quadadapt.results.scores)."""
+    names = suite.estimator_names
+    cases: dict[str, dict] = {}
+    for path_name, cond_name in suite.cases:
+        case = f"{path_name}/{cond_name}"
+        idx = [i for i, f in enumerate(suite.flights) if f["case"] == case and f["kind"] == "flight"]
+        base = {suite.flights[i]["seed"]: results[i]["summary"] for i, f in enumerate(suite.flights)
+                if f["case"] == case and f["kind"] == "baseline"}
+        summaries = [results[i]["summary"] for i in idx]
+        baselines = [base.get(suite.flights[i]["seed"]) for i in idx]
+        series = [results[i]["series"] for i in idx]
+        cases[case] = {"path": path_name, "condition": cond_name,
+                       **scores.score_case(summaries, baselines, names, series)}
+    return scores.finite_or_none({
+        "suite": suite.name,
+        "quick": suite.quick,
+        "estimators": names,
+        "control_role": "paper",
+        "baseline": suite.file.baseline,
+        "seeds": suite.resolved["resolved"]["seeds"],
+        "duration_s": parse_scenario(suite.flights[0]["raw"]).simulation.duration_s,
+        "cases": cases,
+        "overall": scores.overall(cases, names),
+    })
+
+
+# ---------------------------------------------------------------------------- output
+def _fmt(v: Any, spec: str = ".2f", none: str = "—") -> str:
+    return none if v is None else format(v, spec)
+
+
+def markdown(board: dict[str, Any]) -> str:
+    names = board["estimators"]
+    head = "| case | not identifiable | " + " | ".join(names) + " |"
+    rule = "|---|---|" + "---|" * len(names)
+    lines = [f"### Scoreboard: suite {board['suite']}{' (--quick)' if board['quick'] else ''}", "",
+             f"{len(board['cases'])} cases × {len(board['seeds'])} seeds, {board['duration_s']:g} s flights; the paper's law "
+             "flies every flight (control role), the others run in shadow on the same flights.", "",
+             "**Final error, worst identifiable axis, % — median (90th percentile) over seeds**", "", head, rule]
+
+    def ni(c: dict) -> str:
+        return ",".join("I" + a for a in c["not_identifiable_axes"]) or "–"
+
+    for case, c in board["cases"].items():
+        cells = []
+        for n in names:
+            e = c["estimators"][n]["final_error_pct"]
+            cells.append("n.i." if e["worst_median"] is None else f"{e['worst_median']:.2f} ({e['worst_p90']:.2f})")
+        lines.append(f"| {case} | {ni(c)} | " + " | ".join(cells) + " |")
+    lines += ["", "**Time to stay within 2 %, worst identifiable axis, s — median over seeds (— never)**", "", head, rule]
+    for case, c in board["cases"].items():
+        cells = []
+        for n in names:
+            t = c["estimators"][n]["time_within_2pct_s"]
+            cells.append("n.i." if not c["identifiable_axes"] else _fmt(t["worst_median"], ".2f"))
+        lines.append(f"| {case} | {ni(c)} | " + " | ".join(cells) + " |")
+    with_ci = [n for n in names if any(c["estimators"][n]["coverage_95"] is not None for c in board["cases"].values())]
+    if with_ci:
+        lines += ["", "**95 % interval coverage: fraction of seeds whose interval holds the truth, identifiable axes pooled "
+                  "(not identifiable axes in brackets)**", "",
+                  "| case | " + " | ".join(with_ci) + " |", "|---|" + "---|" * len(with_ci)]
+        for case, c in board["cases"].items():
+            cells = []
+            for n in with_ci:
+                cov, cni = c["estimators"][n]["coverage_95"], c["estimators"][n]["coverage_95_not_identifiable"]
+                text = "—" if cov is None else _fmt(cov.get("pooled"), ".2f")
+                if cni is not None and cni.get("pooled") is not None:
+                    text += f" [{cni['pooled']:.2f}]"
+                cells.append(text)
+            lines.append(f"| {case} | " + " | ".join(cells) + " |")
+    lines += ["", f"**Tracking cost of the control-role law: position RMSE against the {board['baseline']} baseline "
+              "(same case and seed), median over seeds**", "",
+              "| case | RMSE m | baseline RMSE m | excess m (p90) | ratio | statuses |", "|---|---|---|---|---|---|"]
+    for case, c in board["cases"].items():
+        t = c["tracking"]
+        lines.append(f"| {case} | {_fmt(t['rmse_m_median'], '.4f')} | {_fmt(t['baseline_rmse_m_median'], '.4f')} | "
+                     f"{_fmt(t['excess_m_median'], '+.4f')} ({_fmt(t['excess_m_p90'], '+.4f')}) | {_fmt(t['ratio_median'], '.2f')} | "
+                     + ", ".join(f"{k} {v}" for k, v in c["statuses"].items()) + " |")
+    events = [case for case, c in board["cases"].items() if c["has_events"]]
+    if not events:
+        lines += ["", "Re-convergence after events: no case of this suite has events."]
+    else:
+        lines += ["", "**Re-convergence after each event, worst axis, s — median over seeds (— never)**", "",
+                  "| case | event | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
+        for case in events:
+            c = board["cases"][case]
+            n_ev = max((len((c["estimators"][n]["reconvergence"] or {}).get("events", [])) for n in names), default=0)
+            for k in range(n_ev):
+                cells = []
+                for n in names:
+                    rec = c["estimators"][n]["reconvergence"]
+                    ev = rec["events"][k] if rec and k < len(rec["events"]) else None
+                    cells.append("n/a" if ev is None else _fmt(ev["worst_median_s"], ".2f"))
+                lines.append(f"| {case} | {k + 1} | " + " | ".join(cells) + " |")
+    lines += ["", "**Overall (over cases)**", "", "| estimator | median worst-axis error % | cases within 2 % | median time to 2 % s | coverage |",
+              "|---|---|---|---|---|"]
+    for n in names:
+        o = board["overall"][n]
+        lines.append(f"| {n} | {_fmt(o['worst_error_pct_median_over_cases'])} | {o['cases_within_2pct']}/{o['cases_scored']} | "
+                     f"{_fmt(o['time_within_2pct_s_median_over_cases'])} | {_fmt(o['coverage_95_mean'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def csv_rows(board: dict[str, Any]) -> list[dict[str, Any]]:
+    rows = []
+    for case, c in board["cases"].items():
+        for n in board["estimators"]:
+            e = c["estimators"][n]
+            row: dict[str, Any] = {"case": case, "path": c["path"], "condition": c["condition"], "estimator": n, "role": e["role"],
+                                   "seeds": c["seeds"], "not_identifiable": "".join(c["not_identifiable_axes"])}
+            for i, a in enumerate(scores.AXES):
+                row[f"error_pct_median_{a}"] = e["final_error_pct"]["median"][i]
+                row[f"error_pct_p90_{a}"] = e["final_error_pct"]["p90"][i]
+            row["worst_error_pct_median"] = e["final_error_pct"]["worst_median"]
+            row["worst_error_pct_p90"] = e["final_error_pct"]["worst_p90"]
+            for i, a in enumerate(scores.AXES):
+                row[f"time_within_2pct_s_median_{a}"] = e["time_within_2pct_s"]["median"][i]
+                row[f"converged_fraction_{a}"] = e["time_within_2pct_s"]["converged_fraction"][i]
+            cov = e["coverage_95"]
+            for i, a in enumerate(scores.AXES):
+                row[f"coverage_95_{a}"] = None if cov is None else cov["per_axis"][i]
+            t = e["tracking"] or {}
+            row["rmse_m_median"] = t.get("rmse_m_median")
+            row["baseline_rmse_m_median"] = t.get("baseline_rmse_m_median")
+            row["tracking_excess_m_median"] = t.get("excess_m_median")
+            row["diverged"] = e["diverged"]
+            rows.append(row)
+    return rows
+
+
+def figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Path) -> list[Path]:
+    """Error against time per case (one panel per estimator: median |error| per axis over seeds
+    with the 10-90 % band) and the case × estimator heat map of the worst-axis median error."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    names = suite.estimator_names
+    written = []
+    colours = ("tab:red", "tab:green", "tab:blue")
+    for case in board["cases"]:
+        idx = [i for i, f in enumerate(suite.flights) if f["case"] == case and f["kind"] == "flight"]
+        cols = min(3, len(names))
+        rows = math.ceil(len(names) / cols)
+        fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.8 * rows), sharex=True, sharey=True, squeeze=False)
+        for k, name in enumerate(names):
+            ax = axes[k // cols][k % cols]
+            series = [results[i]["series"] for i in idx if name in results[i]["series"]["error_pct"]]
+            if series:
+                n = min(len(s["t_s"]) for s in series)
+                t = np.asarray(series[0]["t_s"][:n])
+                err = np.abs(np.array([np.asarray(s["error_pct"][name][:n], dtype=float) for s in series]))  # (seeds, T, 3)
+                err = np.clip(np.nan_to_num(err, nan=1e4, posinf=1e4), 1e-4, 1e4)
+                for a in range(3):
+                    lo, med, hi = np.percentile(err[:, :, a], [10, 50, 90], axis=0)
+                    ax.fill_between(t, lo, hi, color=colours[a], alpha=0.2, linewidth=0)
+                    ax.plot(t, med, color=colours[a], linewidth=1.2, label=f"I{scores.AXES[a]}")
+            ax.axhline(scores.BAND_PCT, color="0.4", linestyle="--", linewidth=0.8)
+            ax.set_yscale("log")
+            role = board["cases"][case]["estimators"][name]["role"]
+            ax.set_title(f"{name} ({role})", fontsize=9)
+            if k % cols == 0:
+                ax.set_ylabel("|error| %")
+            if k // cols == rows - 1:
+                ax.set_xlabel("t s")
+        for k in range(len(names), rows * cols):
+            axes[k // cols][k % cols].axis("off")
+        axes[0][0].legend(fontsize=7, loc="upper right")
+        ni = board["cases"][case]["not_identifiable_axes"]
+        fig.suptitle(f"{case}: median and 10-90 % over {len(idx)} seeds" + (f"; not identifiable: {', '.join('I' + a for a in ni)}" if ni else ""),
+                     fontsize=10)
+        fig.tight_layout()
+        path = folder / f"error-{case.replace('/', '--')}.png"
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        written.append(path)
+    # heat map
+    cases = list(board["cases"])
+    grid = np.full((len(cases), len(names)), np.nan)
+    for r, case in enumerate(cases):
+        for c, name in enumerate(names):
+            v = board["cases"][case]["estimators"][name]["final_error_pct"]["worst_median"]
+            grid[r, c] = np.nan if v is None else v
+    fig, ax = plt.subplots(figsize=(1.3 * len(names) + 3, 0.4 * len(cases) + 1.5))
+    from matplotlib.colors import LogNorm
+
+    shown = np.ma.masked_invalid(np.clip(grid, 1e-3, 1e3))
+    cmap = matplotlib.colormaps["RdYlGn_r"].with_extremes(bad="0.85")  # not identifiable: grey
+    im = ax.imshow(shown, norm=LogNorm(vmin=1e-2, vmax=1e2), cmap=cmap, aspect="auto")
+    for r in range(len(cases)):
+        for c in range(len(names)):
+            ax.text(c, r, "n.i." if np.isnan(grid[r, c]) else f"{grid[r, c]:.2g}", ha="center", va="center", fontsize=7)
+    ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
+    ax.set_yticks(range(len(cases)), cases)
+    fig.colorbar(im, ax=ax, label="worst identifiable axis |error| %, median over seeds")
+    ax.set_title(f"suite {board['suite']}: final error")
+    fig.tight_layout()
+    path = folder / "heatmap.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    written.append(path)
+    return written
+
+
+def run_benchmark(suite: Suite, out_dir: str | Path, *, client=None, progress: bool = True, make_figures: bool = True) -> dict[str, Any]:
+    """Fly the suite, score it, write the output folder; returns the scoreboard (with a ``run``
+    entry: timings and where it ran, the only part that differs between a local and a Dask run)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    results, timing = fly(suite, client=client, progress=progress)
+    board = scoreboard(suite, results)
+    for f, r in zip(suite.flights, results):
+        folder = out / "flights" / f["name"]
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "summary.json").write_text(json.dumps(r["summary"], indent=2) + "\n")
+        (folder / "scenario.yaml").write_text(dump_scenario(parse_scenario(f["raw"], source=f["name"])))
+    (out / "suite.yaml").write_text(yaml.safe_dump(suite.resolved, sort_keys=False))
+    (out / "scoreboard.md").write_text(markdown(board))
+    rows = csv_rows(board)
+    with open(out / "scoreboard.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+        writer.writeheader()
+        writer.writerows(rows)
+    if make_figures:
+        figures(suite, results, board, out / "figures")
+    board["run"] = {**timing, "wall_time_s": time.perf_counter() - started, "flights": len(suite.flights),
+                    "distributed": client is not None}
+    (out / "scoreboard.json").write_text(json.dumps(board, indent=2) + "\n")
+    return board
