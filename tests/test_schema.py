@@ -139,7 +139,7 @@ BAD_SCENARIOS = {
     "yaml_1_1_float": ("simulation: {timestep_s: 1e-4}\n", "write 1.0e-4"),
     "estimator_typo": ("estimators:\n  - {type: paper}\n  - {type: paper, name: b, gama1: 3}\n",
                        "estimators[1].gama1: unknown key; did you mean 'gamma1'?"),
-    "estimator_type": ("estimators:\n  - {type: papr}\n", "estimators[0].type: must be one of ['paper', 'rls', 'iv', 'composite', 'concurrent', 'drem'], got 'papr' (did you mean 'paper'?)"),
+    "estimator_type": ("estimators:\n  - {type: papr}\n", "estimators[0].type: must be one of ['paper', 'rls', 'iv', 'composite', 'concurrent', 'drem', 'custom'], got 'papr' (did you mean 'paper'?)"),
     "estimator_no_type": ("estimators:\n  - {name: x}\n", "estimators[0].type: missing"),
     "estimator_names": ("estimators:\n  - {type: paper}\n  - {type: paper}\n", "estimators[1].name: 'paper' is already the name of estimators[0]"),
     "estimator_bound": ("estimators:\n  - {type: paper, gamma2: 0}\n", "estimators[0].gamma2: must be > 0, got 0.0"),

@@ -139,7 +139,7 @@ def _row(index: int, params: dict, s: dict) -> dict[str, Any]:
     return row
 
 
-class _FlightBar:
+class FlightBar:
     """Flights flown, with percentage and ETA (tqdm), on stderr and only on a terminal; a chunk
     in this process moves it as its batch flies, a chunk on Dask when it returns."""
 
@@ -180,7 +180,7 @@ def run_sweep(
     total = len(sweep.flights)
     started = time.perf_counter()
     summaries: list[dict | None] = [None] * total
-    bar = _FlightBar(total, progress)
+    bar = FlightBar(total, progress)
     payloads = [[sweep.flights[i] for i in ids] for ids in chunks]
     chunk_walls, steps, fractions, engine_rates, paths = [], 0, [], [], set()
     if client is None:
