@@ -245,7 +245,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from quadadapt.campaign.benchmark import load_suite, run_benchmark
-    from quadadapt.campaign.sweep import dask_client
+    from quadadapt.campaign.sweep import dask_session
 
     chosen = [x.strip() for x in args.estimators.split(",") if x.strip()] if args.estimators is not None else None
     suite = load_suite(args.suite, quick=args.quick, estimators=chosen)
@@ -255,15 +255,8 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     print(f"benchmark {suite.name}{' (--quick)' if args.quick else ''}: {cases} cases x {suite.resolved['seeds']['count']} seeds, "
           f"{len(suite.flights)} flights, estimators {', '.join(suite.estimator_names)}" + (" on Dask" if distributed else ""),
           flush=True)
-    client = dask_client(args.scheduler, args.workers) if distributed else None
-    try:
+    with dask_session(args.scheduler, args.workers) as client:
         board = run_benchmark(suite, out, client=client)
-    finally:
-        if client is not None:
-            cluster = getattr(client, "cluster", None)
-            client.close()
-            if cluster is not None:
-                cluster.close()
     print((out / "scoreboard.md").read_text())
     print(f"{board['run']['flights']} flights in {board['run']['wall_time_s']:.1f} s wall; scoreboard: {out / 'scoreboard.md'}")
     return EXIT_OK
@@ -271,22 +264,15 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from quadadapt.results.run_folder import run_scenario
-    from quadadapt.campaign.sweep import Sweep, dask_client, run_sweep
+    from quadadapt.campaign.sweep import Sweep, dask_session, run_sweep
 
     sweep = Sweep(args.sweep)
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
     distributed = args.scheduler is not None or args.workers is not None
     print(f"sweep {sweep.name}: {len(sweep.flights)} flights in {len(sweep.chunks())} chunks of up to {sweep.chunk_size}"
           + (" on Dask" if distributed else ""), flush=True)
-    client = dask_client(args.scheduler, args.workers) if distributed else None
-    try:
+    with dask_session(args.scheduler, args.workers) as client:
         info = run_sweep(sweep, out, client=client)
-    finally:
-        if client is not None:
-            cluster = getattr(client, "cluster", None)
-            client.close()
-            if cluster is not None:
-                cluster.close()
     print(f"{info['flights']} flights in {info['wall_time_s']:.1f} s wall")
     print(_table(["status", "flights"], [[k, str(v)] for k, v in info["statuses"].items()]))
     print(f"throughput {info['sim_steps_per_s'] / 1e6:.3f} M sim-steps/s ({info['control_path']} control path); "

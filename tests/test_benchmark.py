@@ -9,8 +9,6 @@ import copy
 import io
 import json
 import math
-import sys
-import textwrap
 
 import numpy as np
 import pytest
@@ -235,18 +233,13 @@ def test_suite_errors_are_one_line(tiny, tmp_path):
 def test_local_and_dask_runs_give_the_same_scoreboard(tiny, tmp_path):
     pytest.importorskip("distributed")
     from quadadapt.campaign.benchmark import chunks, load_suite, run_benchmark
-    from quadadapt.campaign.sweep import dask_client
+    from quadadapt.campaign.sweep import dask_session
 
     suite = load_suite(str(tiny))
     assert chunks(suite) == [[0, 2], [1, 3], [4, 6], [5, 7]]  # flights, baselines; per condition
     local = run_benchmark(suite, tmp_path / "local", progress=False, make_figures=False)
-    client = dask_client(None, 2)
-    try:
+    with dask_session(None, 2) as client:
         remote = run_benchmark(suite, tmp_path / "dask", client=client, progress=False, make_figures=False)
-    finally:
-        cluster = client.cluster
-        client.close()
-        cluster.close()
     assert local.pop("run")["distributed"] is False and remote.pop("run")["distributed"] is True
     assert json.dumps(local, sort_keys=True) == json.dumps(remote, sort_keys=True)
     assert local["cases"]["lissajous/com-offset"]["seeds"] == 2

@@ -16,13 +16,14 @@ log comes from flying its ``scenario.yaml`` alone (``--full-logs``), which gives
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import mujoco
 import mujoco.batch
@@ -283,4 +284,21 @@ def dask_client(scheduler: str | None, workers: int | None):
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None)
     return Client(cluster)
+
+
+@contextlib.contextmanager
+def dask_session(scheduler: str | None, workers: int | None) -> Iterator[Any]:
+    """The client of :func:`dask_client` for a ``with`` block (None when neither option is given:
+    a local run), closed afterwards together with a local cluster it started."""
+    if scheduler is None and workers is None:
+        yield None
+        return
+    client = dask_client(scheduler, workers)
+    try:
+        yield client
+    finally:
+        cluster = getattr(client, "cluster", None)
+        client.close()
+        if cluster is not None:
+            cluster.close()
 

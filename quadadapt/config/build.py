@@ -149,11 +149,6 @@ def control_law(scenarios: Sequence[Scenario], xp=FLOAT) -> ControlLaw:
                       dt_s=scenarios[0].control_dt_s, xp=xp)
 
 
-def control_estimator(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=FLOAT) -> Estimator:
-    """The estimator in the control role, reset to its starting estimates."""
-    return estimators(scenarios, truths, xp)[0]
-
-
 def starting_estimates(scenario: Scenario, truth: GroundTruth) -> tuple[np.ndarray, np.ndarray]:
     """(Ŵ1(0), Ŵ2(0)) for a flight: the scenario's, or the truth for the ``fixed-true`` baseline."""
     if scenario.controller.variant == "fixed-true":

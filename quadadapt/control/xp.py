@@ -85,8 +85,3 @@ ARRAY = SimpleNamespace(
     logical_not=np.logical_not,
     max_scale=_max_scale_array,
 )
-
-
-def namespace_for(value) -> SimpleNamespace:
-    """FLOAT for a Python number, ARRAY for anything numpy."""
-    return FLOAT if isinstance(value, (float, int)) else ARRAY

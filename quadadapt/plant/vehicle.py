@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -251,13 +250,6 @@ class Vehicle:
         self.qvel_adr = int(joint.dofadr[0])
         adr = m.actuator_actadr[self.rotor_ids]
         self.rotor_act_adr: np.ndarray | None = None if np.any(adr < 0) else adr.astype(int)
-
-    def rotor_thrust_now(self, data: mujoco.MjData) -> np.ndarray:
-        """Each rotor's thrust (N) as the plant holds it now: the motor state with lag, the
-        command itself without."""
-        if self.rotor_act_adr is not None:
-            return data.act[self.rotor_act_adr]
-        return data.ctrl[self.rotor_ids]
 
     def new_data(self, keyframe: str | None = "hover") -> mujoco.MjData:
         data = mujoco.MjData(self.model)

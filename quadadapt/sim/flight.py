@@ -25,6 +25,7 @@ import numpy as np
 
 from quadadapt.config import build
 from quadadapt.control.xp import FLOAT
+from quadadapt.estimators.base import as_rows
 from quadadapt.plant.vehicle import Vehicle
 from quadadapt.scenario import Scenario
 from quadadapt.sim import compiled
@@ -32,7 +33,7 @@ from quadadapt.sim.compiled import run as compiled_run
 from quadadapt.sim.loop import ControlLoop
 from quadadapt.sim.monitor import divergence_reason
 from quadadapt.sim import plant_io
-from quadadapt.sim.recorder import LOG_COLUMNS, Recorder  # noqa: F401  (LOG_COLUMNS: public)
+from quadadapt.sim.recorder import LOG_COLUMNS, Recorder, shadow_column  # noqa: F401  (LOG_COLUMNS: public)
 
 
 @contextlib.contextmanager
@@ -75,9 +76,6 @@ class FlightResult:
 
 def estimator_answers(control, shadows, j: int = 0) -> dict[str, dict]:
     """The final answers of every estimator of flight ``j`` (see FlightResult.estimators)."""
-    from quadadapt.estimators.base import as_rows
-    from quadadapt.sim.recorder import shadow_column
-
     def row(values) -> np.ndarray:
         rows = as_rows(values)  # one row when every flight of a batch holds the same value
         return rows[j if rows.shape[0] > 1 else 0].copy()

@@ -24,7 +24,6 @@ class ControlLoop:
         self.law, self.control, self.shadows, self.recorder = law, control, list(shadows), recorder
         self.dt_s = law.dt_s
         self.mixer = law.mixer
-        self.last: ControlStep | None = None
         # Realism (issue 11, sim/plant_io.PlantIO): sensors and actuation delay; None = the truth
         # goes to the controller and the commands to the rotors (the fast path, unchanged).
         self.io = None
@@ -50,5 +49,4 @@ class ControlLoop:
             shadow.update(sig, dt)
         self.recorder.record(k, t, pos, vel, quat, nu, ref_pos, ref_vel, ref_acc, step, w1_used, w2_used, rotor_now,
                              getattr(est, "adapting", True), active)
-        self.last = step
         return step

@@ -82,7 +82,7 @@ CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 # ``auto`` falls back to Python (with a note). Then set REFERENCE_DIGEST to reference_digest().
 REFERENCE_FILES = ("control/law.py", "control/mixer.py", "control/xp.py", "control/kinematics.py",
                    "estimators/paper.py")
-REFERENCE_DIGEST = "2334820df9a51434"
+REFERENCE_DIGEST = "58367a22e429ccd8"
 
 
 def reference_digest() -> str:
