@@ -8,7 +8,8 @@ Writing is atomic: a run is flown and written into a hidden temporary folder bes
 (``.NAME.partial-PID``) and renamed into place when complete, replacing any earlier run there.
 A folder is therefore one complete run, or one run whose summary says ``status: interrupted``
 with the time it reached, never a mix of two runs. Where the output can be written is checked
-before the flight starts.
+before the flight starts: only an empty folder or a run folder (one that carries the marker
+of :mod:`quadadapt.results.outputs`) is ever replaced; anything else is refused in one line.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from quadadapt.errors import OutputError
+from quadadapt.results.outputs import check_folder_target, mark_folder
 from quadadapt.scenario import Scenario, dump_scenario
 from quadadapt.sim.flight import Flight, FlightResult
 from quadadapt.results.summary import build_summary
@@ -38,8 +40,7 @@ def prepare_output(out_dir: str | Path) -> Path:
     """Check that ``out_dir`` can become a run folder and create its temporary sibling; returns
     the temporary folder. Raises :class:`OutputError` (one line) otherwise."""
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a folder; choose another --out")
+    check_folder_target(out, "run")
     name = out.resolve().name
     if not name:
         raise OutputError(f"{out}: not a usable run folder name")
@@ -95,6 +96,8 @@ def write_run_folder(result: FlightResult, out_dir: str | Path, tmp: Path | None
             files["recording"] = RECORDING
         summary["files"] = files
         (tmp / SUMMARY).write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+        mark_folder(tmp, "run")
+        check_folder_target(out, "run")  # again: the folder may have changed during the flight
         _commit(tmp, out)
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -1,0 +1,181 @@
+"""Where quadadapt may write: one rule for every command that writes a folder or a file.
+
+Every folder quadadapt writes (a run folder, a sweep's or a benchmark's output folder, a run's
+``figures/``) carries a marker file, :data:`MARKER`, naming its kind. A command writes into or
+replaces an existing folder only when that folder
+
+- is empty, or
+- carries the marker of the same kind, or
+- was written before the marker existed and holds nothing but that kind's own entries
+  (:data:`KNOWN_ENTRIES`),
+
+and is neither the working folder nor one of its parents. Anything else (``.``, ``..``, a
+folder holding a user's file, a file) is refused with one line before any work starts, so no
+user file is ever replaced or deleted.
+
+A file target (``export --out``, ``video --out``, ``bench --json``) must carry a suffix of its
+format and must not be a folder; it is written through a temporary sibling and renamed into
+place (:func:`atomic_path`), so it is either the old file or the complete new one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+from pathlib import Path
+from typing import Iterable, Iterator
+
+from quadadapt.errors import OutputError
+
+MARKER = ".quadadapt"
+
+# What each kind of folder held before it carried a marker (top-level names only): a folder
+# holding only these is recognised as quadadapt's own output.
+KNOWN_ENTRIES: dict[str, frozenset[str]] = {
+    "run": frozenset({"summary.json", "flight.npz", "recording.rrd", "scenario.yaml", "model.xml", "model-end.xml",
+                      "figures", "flight.mp4", "flight.gif", "flight.csv", "flight.parquet"}),
+    "sweep": frozenset({"flights", "results.csv", "sweep.json", "sweep.yaml"}),
+    "benchmark": frozenset({"flights", "suite.yaml", "scoreboard.md", "scoreboard.csv", "scoreboard.json", "figures",
+                            "report.html"}),
+    "figures": frozenset({"figures.json"}),
+}
+_FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def _oserror(exc: OSError) -> str:
+    return exc.strerror or str(exc).splitlines()[0]
+
+
+def folder_kind(folder: str | Path) -> str | None:
+    """The kind named by ``folder``'s marker, or None where there is no readable marker."""
+    try:
+        text = (Path(folder) / MARKER).read_text(encoding="utf-8", errors="replace")[:4096]
+        kind = json.loads(text).get("kind")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return kind if isinstance(kind, str) else None
+
+
+def _looks_like(folder: Path, kind: str) -> bool:
+    """True when every entry of ``folder`` is one that ``kind``'s folders held before markers."""
+    known = KNOWN_ENTRIES[kind]
+    try:
+        names = [p.name for p in folder.iterdir()]
+    except OSError:
+        return False
+    for name in names:
+        if name in known or name == MARKER:
+            continue
+        if kind == "figures" and name.startswith("fig") and name.endswith(_FIGURE_SUFFIXES):
+            continue
+        return False
+    return bool(names)
+
+
+def _contains_cwd(folder: Path) -> bool:
+    try:
+        cwd = Path.cwd().resolve()
+    except OSError:
+        return False
+    return cwd == folder or folder in cwd.parents
+
+
+def check_folder_target(out: str | Path, kind: str, flag: str = "--out") -> Path:
+    """Check that ``out`` may become (or be replaced by) a folder of ``kind``; returns it
+    resolved. Raises :class:`OutputError` (one line naming ``flag``) when it may not."""
+    if kind not in KNOWN_ENTRIES:
+        raise ValueError(f"unknown output kind {kind!r}")
+    path = Path(out)
+    if path.is_symlink():
+        raise OutputError(f"{flag} {out}: is a symbolic link; give the folder itself")
+    try:
+        resolved = path.resolve()
+    except (OSError, RuntimeError) as exc:
+        raise OutputError(f"{flag} {out}: not a usable path ({exc})") from None
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{flag} {out}: exists and is not a folder; choose another {flag}")
+    if _contains_cwd(resolved):
+        raise OutputError(f"{flag} {out}: is the working folder or one of its parents; choose a new folder "
+                          f"(for example runs/NAME)")
+    if not path.exists():
+        return resolved
+    try:
+        empty = not any(path.iterdir())
+    except OSError as exc:
+        raise OutputError(f"{flag} {out}: cannot read the folder: {_oserror(exc)}") from None
+    if empty:
+        return resolved
+    found = folder_kind(path)
+    if found == kind or (found is None and _looks_like(path, kind)):
+        return resolved
+    what = f"a quadadapt {found} folder, not a {kind} folder" if found in KNOWN_ENTRIES else \
+        f"a folder that quadadapt did not write (it holds files that are not a {kind} folder's)"
+    raise OutputError(f"{flag} {out}: is {what}; quadadapt replaces only its own {kind} folders; "
+                      f"choose a new or empty folder")
+
+
+def mark_folder(folder: str | Path, kind: str) -> None:
+    """Write ``folder``'s marker, which lets a later command recognise it as quadadapt's ``kind``."""
+    from importlib import metadata
+
+    try:
+        version = metadata.version("quadadapt")
+    except metadata.PackageNotFoundError:  # run from a source tree without an install
+        version = "unknown"
+    (Path(folder) / MARKER).write_text(json.dumps({"kind": kind, "writer": f"quadadapt {version}"}) + "\n")
+
+
+def check_file_target(out: str | Path, suffixes: Iterable[str], flag: str = "--out") -> Path:
+    """Check that ``out`` may be written as a file of one of ``suffixes`` (like ``".csv"``);
+    returns the path. Raises :class:`OutputError` (one line naming ``flag``)."""
+    path = Path(out)
+    allowed = tuple(s.lower() for s in suffixes)
+    if path.suffix.lower() not in allowed:
+        raise OutputError(f"{flag} {out}: expected a file name ending in {' or '.join(allowed)}")
+    if path.is_dir():
+        raise OutputError(f"{flag} {out}: is a folder; give a file name")
+    if path.exists() and not path.is_file():
+        raise OutputError(f"{flag} {out}: exists and is not a regular file")
+    parent = path.parent if str(path.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise OutputError(f"{flag} {out}: {parent} is not a folder")
+    probe_dir = parent
+    while not probe_dir.exists():
+        probe_dir = probe_dir.parent
+    if not os.access(probe_dir, os.W_OK | os.X_OK):
+        raise OutputError(f"{flag} {out}: cannot write in {probe_dir} (permission denied)")
+    return path
+
+
+@contextlib.contextmanager
+def atomic_path(out: str | Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``out`` to write the whole file to; on success it is
+    renamed onto ``out`` (creating the parent folders), on any failure it is removed and
+    ``out`` is left as it was. OS errors become :class:`OutputError` (one line)."""
+    path = Path(out)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot create its folder: {_oserror(exc)}") from None
+    tmp = path.with_name(f".{path.stem}.partial-{os.getpid()}{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except OSError as exc:
+        _remove(tmp)
+        raise OutputError(f"{path}: could not write the file: {_oserror(exc)}") from None
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
+def write_text_atomic(out: str | Path, text: str) -> None:
+    """Write ``text`` to ``out`` through :func:`atomic_path`."""
+    with atomic_path(out) as tmp:
+        tmp.write_text(text)
+
+
+def _remove(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        path.unlink()

@@ -1,0 +1,160 @@
+"""Nothing of the user's is touched: a run replaces only a folder it recognises as its own.
+
+Every target is tried the way a user would give it (``.``, ``..``, a folder holding a user's
+file, a file, an empty folder, a run folder, an old run folder without the marker), and after
+each refusal every file that was there is checked, byte for byte.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from quadadapt.cli import main
+from quadadapt.errors import OutputError
+from quadadapt.results.outputs import MARKER, atomic_path, check_file_target, check_folder_target, folder_kind
+
+SHORT = "name: short\nsimulation: {duration_s: 0.01}\nlogging: {rate_hz: 100, rerun: false}\n"
+
+
+def _tree(root: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+def _fly(tmp_path: Path, out: str, capsys) -> tuple[int, str]:
+    scenario = tmp_path / "s.yaml"
+    if not scenario.exists():
+        scenario.write_text(SHORT)
+    code = main(["run", str(scenario), "--out", out])
+    return code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize("target", [".", ".."])
+def test_the_working_folder_and_its_parent_are_refused(tmp_path, monkeypatch, capsys, target):
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / "notes.txt").write_text("mine")
+    monkeypatch.chdir(work)
+    before = _tree(tmp_path)
+    code, err = _fly(work, target, capsys)
+    assert code == 2
+    assert err.startswith("error: --out") and len(err.strip().splitlines()) == 1
+    assert "working folder" in err
+    after = _tree(tmp_path)
+    assert {k: v for k, v in after.items() if not k.endswith("s.yaml")} == before
+
+
+def test_a_folder_with_a_users_file_is_refused_and_left_alone(tmp_path, capsys):
+    target = tmp_path / "results"
+    (target / "sub").mkdir(parents=True)
+    (target / "thesis.tex").write_text("chapter 1")
+    (target / "sub" / "data.csv").write_text("1,2,3")
+    before = _tree(target)
+    code, err = _fly(tmp_path, str(target), capsys)
+    assert code == 2 and "did not write" in err and len(err.strip().splitlines()) == 1
+    assert _tree(target) == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".results")]  # no temporary left behind
+
+
+def test_a_file_is_refused(tmp_path, capsys):
+    target = tmp_path / "a-file"
+    target.write_text("keep")
+    code, err = _fly(tmp_path, str(target), capsys)
+    assert code == 2 and "not a folder" in err
+    assert target.read_text() == "keep"
+
+
+def test_a_run_folder_and_an_empty_folder_are_replaced(tmp_path, capsys):
+    target = tmp_path / "run"
+    target.mkdir()
+    code, _ = _fly(tmp_path, str(target), capsys)
+    assert code == 0 and (target / "summary.json").is_file()
+    assert folder_kind(target) == "run"
+    (target / "summary.json").write_text("{}")  # a stale run: replaced whole by the next one
+    code, _ = _fly(tmp_path, str(target), capsys)
+    assert code == 0 and (target / "summary.json").read_text() != "{}"
+
+
+def test_a_run_folder_written_before_the_marker_is_recognised(tmp_path, capsys):
+    target = tmp_path / "old-run"
+    assert _fly(tmp_path, str(target), capsys)[0] == 0
+    (target / MARKER).unlink()
+    assert _fly(tmp_path, str(target), capsys)[0] == 0
+    (target / MARKER).unlink()
+    (target / "my-notes.md").write_text("mine")  # a user's file in an old run folder: no longer ours alone
+    code, err = _fly(tmp_path, str(target), capsys)
+    assert code == 2 and (target / "my-notes.md").read_text() == "mine"
+
+
+def test_a_folder_of_another_kind_is_refused(tmp_path):
+    target = tmp_path / "sweep-out"
+    target.mkdir()
+    (target / MARKER).write_text('{"kind": "sweep"}\n')
+    (target / "results.csv").write_text("a,b\n")
+    with pytest.raises(OutputError, match="quadadapt sweep folder, not a run folder"):
+        check_folder_target(target, "run")
+    assert check_folder_target(target, "sweep") == target.resolve()
+
+
+def test_a_symbolic_link_is_refused(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    (tmp_path / "link").symlink_to(real)
+    with pytest.raises(OutputError, match="symbolic link"):
+        check_folder_target(tmp_path / "link", "run")
+
+
+def test_file_targets_need_their_suffix_and_are_written_whole(tmp_path):
+    with pytest.raises(OutputError, match="ending in .csv"):
+        check_file_target(tmp_path / "scenario.yaml", [".csv"])
+    (tmp_path / "d.csv").mkdir()
+    with pytest.raises(OutputError, match="is a folder"):
+        check_file_target(tmp_path / "d.csv", [".csv"])
+    out = tmp_path / "x.csv"
+    out.write_text("old")
+    with pytest.raises(RuntimeError):
+        with atomic_path(out) as tmp:
+            tmp.write_text("half")
+            raise RuntimeError("writer failed")
+    assert out.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["d.csv", "x.csv"]
+    with atomic_path(out) as tmp:
+        tmp.write_text("new")
+    assert out.read_text() == "new"
+
+
+_NAMES = st.sampled_from(["summary.json", "flight.npz", "scenario.yaml", "model.xml", "figures", "notes.txt",
+                          "thesis.tex", "results.csv", "data", ".hidden", MARKER])
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(names=st.lists(_NAMES, max_size=5, unique=True), marker_kind=st.sampled_from([None, "run", "sweep", "garbage"]))
+def test_any_folder_is_either_recognised_or_left_byte_for_byte(tmp_path_factory, names, marker_kind):
+    """The rule, over generated folders: accepted only when empty, marked as a run, or holding
+    only a run's own files; whatever is refused is left exactly as it was."""
+    root = tmp_path_factory.mktemp("target")
+    for name in names:
+        if name == MARKER:
+            continue
+        if name in ("figures", "data"):
+            (root / name).mkdir()
+            (root / name / "inner.bin").write_bytes(os.urandom(8))
+        else:
+            (root / name).write_bytes(os.urandom(16))
+    if marker_kind is not None:
+        (root / MARKER).write_text('{"kind": "%s"}' % marker_kind if marker_kind != "garbage" else "not json")
+    before = _tree(root)
+    user_files = [n for n in names if n in ("notes.txt", "thesis.tex", "results.csv", "data", ".hidden")]
+    try:
+        check_folder_target(root, "run")
+        accepted = True
+    except OutputError as exc:
+        accepted = False
+        assert "\n" not in str(exc)
+    if marker_kind == "run" or not (set(names) - {MARKER}) and marker_kind in (None, "garbage"):
+        assert accepted
+    elif user_files and marker_kind != "run":
+        assert not accepted
+    assert _tree(root) == before
