@@ -201,7 +201,7 @@ def test_payload_event_keeps_momentum_continuous(action):
     """Linear and angular momentum (about the CoM, world frame) of the vehicle plus payload are
     the same just before and just after the event: the payload leaves (or joins) with the
     velocity of the point it was (is) attached at."""
-    s = _scenario()
+    s = _scenario(events=[dict(PAYLOAD, action=action)])  # the flight is built for the event (a general mass matrix)
     flight = Flight(s)
     m, d, v = flight.model, flight.data, flight.vehicle
     d.qvel[:] = [0.3, -0.2, 0.1, 2.0, -1.5, 3.0]

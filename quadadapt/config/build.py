@@ -17,15 +17,31 @@ from quadadapt.control.xp import ARRAY, FLOAT
 from quadadapt.estimators.base import Estimator
 from quadadapt.estimators.paper import PaperLaw, PaperLawParams
 from quadadapt.estimators.zoo import ZOO
+from quadadapt.events import plant as event_plant
 from quadadapt.plant.vehicle import GroundTruth, Vehicle, build_model, nominal_mixer
 from quadadapt.scenario import Scenario, to_plain
 
 
-def build_vehicle(scenario: Scenario) -> Vehicle:
-    """The true vehicle the scenario describes, compiled."""
+def needs_general_inertia(scenarios: Sequence[Scenario]) -> bool:
+    """Whether any scenario's events move the CoM off the body origin or turn the principal
+    axes (the model must then be compiled with a general mass matrix: build_model's
+    ``general_inertia``)."""
+    for s in scenarios:
+        nominal, p = s.nominal(), s.perturbation()
+        start = event_plant.MassProperties(p.mass(nominal), np.array(p.com_offset_m, dtype=float), p.inertia_tensor(nominal))
+        if event_plant.moves_inertial_frame(start, s.events):
+            return True
+    return False
+
+
+def build_vehicle(scenario: Scenario, general_inertia: bool | None = None) -> Vehicle:
+    """The true vehicle the scenario describes, compiled; ``general_inertia`` (None: what this
+    scenario's events need, :func:`needs_general_inertia`) as in build_model."""
     sim = scenario.simulation
+    if general_inertia is None:
+        general_inertia = needs_general_inertia([scenario])
     return build_model(scenario.nominal(), scenario.perturbation(), scenario.rotor_params(),
-                       timestep_s=sim.timestep_s, integrator=sim.integrator)
+                       timestep_s=sim.timestep_s, integrator=sim.integrator, general_inertia=general_inertia)
 
 
 def controller_mixer(scenario: Scenario) -> Mixer:

@@ -9,6 +9,12 @@ cached ``dof_M0`` otherwise keeps the old inertia). ``mj_setConst`` overwrites `
 ``mj_step`` does), so the accelerometer reading stays that of the last acceleration evaluation,
 as in a batch. The drag site ``com`` follows the CoM (drag acts at the CoM).
 
+Storage: MuJoCo's compiler keeps the mass matrix of a body whose inertial frame is its own frame
+as a diagonal, and ``mj_setConst`` cannot give it the off-diagonal terms a moved CoM or turned
+axes need. A flight whose events do that is compiled with a general mass matrix
+(:func:`moves_inertial_frame`, ``build_model(general_inertia=True)``); :func:`check_storage`
+refuses the edit otherwise.
+
 Momentum: the joint velocities are kept, so every material point of the vehicle keeps its
 velocity across the event (the free joint's linear velocity is that of the body origin, its
 angular velocity the body's). The momentum of the mass that stays is therefore continuous; a
@@ -17,12 +23,14 @@ dropped payload leaves with its own momentum, an attached one joins moving with 
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Iterable, NamedTuple
 
 import mujoco
 import numpy as np
 
 from quadadapt.plant.vehicle import BODY, GroundTruth, _principal_axes, check_inertia_tensor
+
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 class MassProperties(NamedTuple):
@@ -74,8 +82,50 @@ def model_fields(props: MassProperties) -> dict[str, np.ndarray]:
     return {"mass": np.array([props.mass_kg]), "ipos": props.com_m.copy(), "inertia": moments, "iquat": iquat}
 
 
+def in_body_frame(props: MassProperties) -> bool:
+    """Whether the inertial frame is the body frame: CoM at the origin, principal axes = body
+    axes (exactly: what MuJoCo's compiler tests to store the mass matrix as a diagonal)."""
+    f = model_fields(props)
+    return not np.any(f["ipos"]) and np.array_equal(f["iquat"], _IDENTITY)
+
+
+def moves_inertial_frame(start: MassProperties, events: Iterable) -> bool:
+    """Whether the mass-property events (``payload``, ``inertia_step``), applied in order from
+    ``start``, ever leave the inertial frame off the body frame; the vehicle must then be
+    compiled with ``build_model(general_inertia=True)`` (see :func:`check_storage`). The replay
+    stops at an event that cannot be applied (the flight reports that event)."""
+    props = start
+    for event in events:
+        try:
+            if event.type == "payload":
+                sign = 1 if event.action == "attach" else -1
+                props = with_payload(props, event.mass_kg, event.com_m, event.inertia_kg_m2, sign)
+            elif event.type == "inertia_step":
+                props = with_inertia_scale(props, event.inertia_scale)
+            else:
+                continue
+        except ValueError:  # a domain error too (QuadadaptError subclasses ValueError)
+            return False
+        if not in_body_frame(props):
+            return True
+    return False
+
+
+def check_storage(model: mujoco.MjModel, props: MassProperties, body: str = BODY) -> None:
+    """Refuse mass properties that the compiled model cannot represent: a body compiled
+    "simple" keeps a diagonal mass matrix (``dof_simplenum``, and the sparsity of ``M``), which
+    ``mj_setConst`` does not rebuild, so a CoM off its origin or turned axes would be simulated
+    without the coupling terms (the angular acceleration ~10 % off for a 2 cm CoM shift)."""
+    b = model.body(body).id
+    simple = model.body_dofnum[b] > 0 and model.dof_simplenum[model.body_dofadr[b]] > 0
+    if simple and not in_body_frame(props):
+        raise RuntimeError("events: the vehicle was compiled with a diagonal mass matrix and an event moves its "
+                           "CoM or principal axes; build it with build_model(general_inertia=True)")
+
+
 def apply_mass_properties(model: mujoco.MjModel, data: mujoco.MjData, props: MassProperties, body: str = BODY) -> None:
     """Write the mass properties into one compiled model and make them effective, keeping the state."""
+    check_storage(model, props, body)
     b = model.body(body).id
     f = model_fields(props)
     model.body_mass[b] = f["mass"][0]
@@ -83,9 +133,10 @@ def apply_mass_properties(model: mujoco.MjModel, data: mujoco.MjData, props: Mas
     model.body_inertia[b] = f["inertia"]
     model.body_iquat[b] = f["iquat"]
     model.site_pos[model.site("com").id] = f["ipos"]
-    # The compiler marked the body "simple" (inertial frame = body frame, diagonal); an edited
-    # CoM or axes may break that, which mj_setConst refuses: take the general path.
-    model.body_simple[b], model.body_sameframe[b] = 0, 0
+    if not in_body_frame(props):
+        # The compiler's shortcuts for an inertial frame equal to the body frame no longer hold
+        # (check_storage made sure the mass matrix was compiled in its general form).
+        model.body_simple[b], model.body_sameframe[b] = 0, 0
     qpos = data.qpos.copy()
     mujoco.mj_setConst(model, data)
     data.qpos[:] = qpos  # the next mj_step recomputes everything that depends on the model

@@ -274,9 +274,14 @@ class Vehicle:
         return data.actuator_force[self.rotor_ids].copy()
 
     def to_xml(self) -> str:
-        """The compiled model as MJCF at full precision (MjSpec.to_xml writes 6 significant
-        digits, so a model re-read from it differs by ~1e-7): every number this builder sets is
-        rewritten from the compiled model with 17 digits."""
+        """This vehicle's compiled model, as it is now, as MJCF that re-reads to the same model.
+
+        The model is the one the flight edits in place (events write mass properties, the CoM
+        site and actuator gains into it), so after a flight this is the vehicle at its end.
+        ``MjSpec.to_xml`` alone is not enough: it writes the start spec, at 6 significant
+        digits, and omits what equals a default or a default class (an identity inertial
+        ``quat``, a site at the origin, a gain held by the ``rotor`` class). :func:`exact_xml`
+        writes every such field explicitly from the compiled model, with 17 digits."""
         return exact_xml(self.spec.to_xml(), self.model)
 
 
@@ -284,54 +289,99 @@ def _digits(values) -> str:
     return " ".join(f"{float(v):.17g}" for v in np.atleast_1d(values))
 
 
+_ORIENTATIONS = ("quat", "axisangle", "xyaxes", "zaxis", "euler")
+# Numeric <option> attributes, each the model.opt field of the same name.
+_OPTION_FIELDS = ("timestep", "impratio", "tolerance", "ls_tolerance", "noslip_tolerance", "ccd_tolerance",
+                  "gravity", "wind", "magnetic", "density", "viscosity", "o_margin", "o_solref", "o_solimp",
+                  "o_friction")
+_INTEGRATOR_NAMES = {int(INTEGRATORS["euler"]): "Euler", int(INTEGRATORS["rk4"]): "RK4",
+                     int(INTEGRATORS["implicit"]): "implicit", int(INTEGRATORS["implicitfast"]): "implicitfast"}
+
+
+def _enum_name(enum, value: int, prefix: str) -> str:
+    """MJCF keyword of a MuJoCo enum value (``mjDYN_FILTEREXACT`` -> ``filterexact``)."""
+    for name, member in enum.__members__.items():
+        if int(member) == int(value):
+            return name[len(prefix):].lower()
+    raise ParameterError(f"vehicle: no MJCF keyword for {enum.__name__} value {value}")
+
+
 def exact_xml(xml: str, model: mujoco.MjModel) -> str:
-    """Rewrite the numbers of named elements (and the options and keyframes) of ``xml`` from the
-    compiled ``model`` at full precision. Attributes keep the count of numbers they had."""
+    """``xml`` (the spec's MJCF) with every field that the dynamics or a replay read written
+    explicitly from the compiled ``model`` at full precision: options, the pose and mass
+    properties of every named body, the pose and size of every named geom and site, every
+    actuator's transmission, ranges and dynamics/gain/bias (on the element, so no default class
+    can override them) and the keyframes. Re-read with ``MjModel.from_xml_string`` it compiles
+    to ``model`` in every array (bit for bit in tests/test_model_export.py; the compiler
+    re-normalises quaternions, which may move a last bit)."""
     import xml.etree.ElementTree as ET
 
     root = ET.fromstring(xml)
 
     def put(elem, attr: str, values) -> None:
-        if attr in elem.attrib:
-            count = len(elem.attrib[attr].split())
-            elem.set(attr, _digits(np.asarray(values).reshape(-1)[:count]))
+        elem.set(attr, _digits(np.asarray(values, dtype=float).reshape(-1)))
+
+    def pose(elem, pos, quat) -> None:
+        for attr in ("fromto", *_ORIENTATIONS):
+            elem.attrib.pop(attr, None)
+        put(elem, "pos", pos)
+        put(elem, "quat", quat)
 
     option = root.find("option")
-    if option is not None:
-        put(option, "timestep", model.opt.timestep)
-        put(option, "gravity", model.opt.gravity)
+    if option is None:
+        option = ET.Element("option")
+        root.insert(0, option)
+    for name in _OPTION_FIELDS:
+        put(option, name, getattr(model.opt, name))
+    option.set("integrator", _INTEGRATOR_NAMES[int(model.opt.integrator)])
+
     obj = mujoco.mjtObj
     for body in root.iter("body"):
         b = mujoco.mj_name2id(model, obj.mjOBJ_BODY, body.get("name", ""))
-        if b < 0:
+        if b <= 0:
             continue
-        put(body, "pos", model.body_pos[b])
-        put(body, "quat", model.body_quat[b])
+        pose(body, model.body_pos[b], model.body_quat[b])
         inertial = body.find("inertial")
-        if inertial is not None:
-            put(inertial, "pos", model.body_ipos[b])
-            put(inertial, "quat", model.body_iquat[b])
-            put(inertial, "mass", model.body_mass[b])
-            put(inertial, "diaginertia", model.body_inertia[b])
-    for tag, kind, fields in (("geom", obj.mjOBJ_GEOM, (("pos", "geom_pos"), ("quat", "geom_quat"), ("size", "geom_size"))),
-                              ("site", obj.mjOBJ_SITE, (("pos", "site_pos"), ("quat", "site_quat"), ("size", "site_size")))):
+        if inertial is None:
+            if model.body_mass[b] <= 0:
+                continue
+            inertial = ET.Element("inertial")
+            body.insert(0, inertial)
+        inertial.attrib.pop("fullinertia", None)
+        pose(inertial, model.body_ipos[b], model.body_iquat[b])
+        put(inertial, "mass", model.body_mass[b])
+        put(inertial, "diaginertia", model.body_inertia[b])
+    for tag, kind, prefix in (("geom", obj.mjOBJ_GEOM, "geom"), ("site", obj.mjOBJ_SITE, "site")):
         for elem in root.iter(tag):
             i = mujoco.mj_name2id(model, kind, elem.get("name", ""))
             if i >= 0:
-                for attr, array in fields:
-                    put(elem, attr, getattr(model, array)[i])
+                pose(elem, getattr(model, f"{prefix}_pos")[i], getattr(model, f"{prefix}_quat")[i])
+                put(elem, "size", getattr(model, f"{prefix}_size")[i])
     actuators = root.find("actuator")
     for elem in actuators if actuators is not None else []:
         i = mujoco.mj_name2id(model, obj.mjOBJ_ACTUATOR, elem.get("name", ""))
-        if i >= 0:
-            for attr in ("gear", "ctrlrange", "dynprm", "gainprm", "biasprm"):
+        if i < 0:
+            continue
+        for attr in ("gear", "ctrlrange", "forcerange", "actrange"):
+            put(elem, attr, getattr(model, f"actuator_{attr}")[i])
+        for attr in ("ctrllimited", "forcelimited", "actlimited"):
+            elem.set(attr, "true" if getattr(model, f"actuator_{attr}")[i] else "false")
+        if elem.tag == "general":  # the shortcut elements (motor, position, ...) take no raw parameters
+            for attr in ("dynprm", "gainprm", "biasprm"):
                 put(elem, attr, getattr(model, f"actuator_{attr}")[i])
+            elem.set("dyntype", _enum_name(mujoco.mjtDyn, model.actuator_dyntype[i], "mjDYN_"))
+            elem.set("gaintype", _enum_name(mujoco.mjtGain, model.actuator_gaintype[i], "mjGAIN_"))
+            elem.set("biastype", _enum_name(mujoco.mjtBias, model.actuator_biastype[i], "mjBIAS_"))
     keyframe = root.find("keyframe")
     for elem in keyframe if keyframe is not None else []:
         i = mujoco.mj_name2id(model, obj.mjOBJ_KEY, elem.get("name", ""))
-        if i >= 0:
-            for attr in ("qpos", "qvel", "act", "ctrl"):
-                put(elem, attr, getattr(model, f"key_{attr}")[i])
+        if i < 0:
+            continue
+        put(elem, "time", model.key_time[i])
+        for attr in ("qpos", "qvel", "act", "ctrl", "mpos", "mquat"):
+            values = getattr(model, f"key_{attr}")[i]
+            if values.size:
+                put(elem, attr, values)
     return ET.tostring(root, encoding="unicode") + "\n"
 
 
@@ -344,10 +394,17 @@ def build_model(
     integrator: str = "rk4",
     scene: bool = False,
     start_pos_m: tuple[float, float, float] = (0.0, 0.0, 1.0),
+    general_inertia: bool = False,
 ) -> Vehicle:
     """Compile the true vehicle: nominal parameters, perturbed, with the given rotor mode.
 
     ``scene=True`` loads ``scene.xml`` (floor, light, chase camera) instead of the bare vehicle.
+    ``general_inertia=True`` compiles the body's mass matrix in its general (dense 6×6) form
+    even when its CoM is at the body origin and its principal axes are the body axes. MuJoCo's
+    compiler otherwise stores such a "simple" body's mass matrix as a diagonal, and that storage
+    cannot be changed on the compiled model: a mid-flight event that moves the CoM or turns the
+    axes (:func:`quadadapt.events.plant.moves_inertial_frame`) needs the general form. It
+    changes no physics, only the last bits of the floating-point results.
     """
     nominal = nominal or VehicleParams()
     perturbation = perturbation or Perturbation()
@@ -377,6 +434,8 @@ def build_model(
     body.ipos = com
     body.iquat = iquat
     body.inertia = moments
+    if general_inertia:
+        body.simple = False
     spec.site("com").pos = com
 
     positions, spins = rotor_layout(nominal.arm_length_m)

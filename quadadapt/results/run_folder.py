@@ -2,7 +2,7 @@
 
 ``summary.json`` (strict JSON), ``flight.npz`` (the log as named numpy columns, no pickle),
 ``recording.rrd`` (when logging.rerun is on), ``scenario.yaml`` (the scenario with every default
-resolved) and ``model.xml`` (the compiled true vehicle).
+resolved) and ``model.xml`` (the compiled true vehicle at the end of the flight, after its events).
 
 Writing is atomic: a run is flown and written into a hidden temporary folder beside the target
 (``.NAME.partial-PID``) and renamed into place when complete, replacing any earlier run there.

@@ -104,7 +104,8 @@ class BatchFlight:
         self.scenarios = scenarios
         n = self.n = len(scenarios)
         base = scenarios[0]
-        self.base_vehicle = build.build_vehicle(base)
+        # One model structure for the batch: general if any flight's events move the CoM or axes.
+        self.base_vehicle = build.build_vehicle(base, general_inertia=build.needs_general_inertia(scenarios))
         # One userdata slot: where the compiled path keeps each simulation's index (no physics).
         model = compiled_run.with_userdata(self.base_vehicle)
         self.batch = mujoco.batch.Batch(model, n, nthread)

@@ -155,6 +155,7 @@ class BatchPlant:
         self._xfrc[:, self.body_id, 0:3] = force_n
 
     def set_mass_properties(self, i: int, props) -> None:
+        event_plant.check_storage(self.model, props)
         b = self.batch
         body, f = b.body(BODY), event_plant.model_fields(props)
         for name in ("mass", "ipos", "inertia", "iquat"):
