@@ -5,6 +5,7 @@ flight and for a batch, divergence included; the fallback and its note; the vers
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -218,9 +219,40 @@ def test_the_c_file_was_checked_against_the_python_law_as_it_is():
     (this file's tests then show it gives the same numbers) before the digest is updated; until
     then ``auto`` flies Python and says why."""
     assert compiled.reference_digest() == compiled.REFERENCE_DIGEST, (
-        "control/law.py, mixer.py, xp.py, kinematics.py or estimators/paper.py changed: bring "
-        "quadadapt/sim/compiled/controller.c in line, run tests/test_compiled.py, then set "
-        f"REFERENCE_DIGEST = {compiled.reference_digest()!r} in quadadapt/sim/compiled/__init__.py")
+        f"one of {', '.join(compiled.REFERENCE_FILES)} changed: bring quadadapt/sim/compiled/controller.c in "
+        f"line, run tests/test_compiled.py, then set REFERENCE_DIGEST = {compiled.reference_digest()!r} in "
+        "quadadapt/sim/compiled/__init__.py")
+
+
+def test_the_digest_covers_every_python_file_the_c_file_names():
+    """Every Python file controller.c says it transcribes (named by its path in the package) is
+    covered by the digest, and the digest covers no file the C file does not name."""
+    named = set()
+    for raw in re.findall(r"(?<![\w/.])((?:\w+/)*\w+\.py)\b", compiled.SOURCE.read_text()):
+        rel = raw.removeprefix("quadadapt/")
+        assert (compiled.PACKAGE_ROOT / rel).is_file(), f"controller.c names {raw!r}: not a file of the package (name it by its path)"
+        named.add(rel)
+    assert "sim/recorder.py" in named  # the bookkeeping the C file copies (issue 17)
+    assert named == set(compiled.REFERENCE_FILES)
+
+
+@pytest.mark.parametrize("name", compiled.REFERENCE_FILES)
+def test_a_change_to_any_covered_file_turns_the_compiled_path_off(name, tmp_path, monkeypatch, capsys):
+    """A copy of the package's reference files digests to REFERENCE_DIGEST; one changed line in
+    any one of them, and the compiled path refuses to load (auto flies Python, with its note)."""
+    for other in compiled.REFERENCE_FILES:
+        (tmp_path / other).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / other).write_bytes((compiled.PACKAGE_ROOT / other).read_bytes())
+    assert compiled.reference_digest(tmp_path) == compiled.REFERENCE_DIGEST
+    with (tmp_path / name).open("a") as f:
+        f.write("\nCHANGED = 1\n")
+    assert compiled.reference_digest(tmp_path) != compiled.REFERENCE_DIGEST
+    monkeypatch.setattr(compiled, "PACKAGE_ROOT", tmp_path)
+    with pytest.raises(compiled.Unavailable, match="changed since controller.c was checked"):
+        compiled.load()
+    compiled._NOTED.clear()
+    assert compiled.choose("auto", None) == "python"
+    assert "changed since controller.c was checked" in capsys.readouterr().err
 
 
 def test_a_changed_python_law_falls_back(monkeypatch, capsys):

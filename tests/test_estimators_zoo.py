@@ -38,6 +38,7 @@ from quadadapt.estimators.robust import (
     sigma_modification,
 )
 from quadadapt.estimators.zoo import ZOO, make_estimator
+from quadadapt.plant.vehicle import VehicleParams
 
 PRODUCTS = (4e-4, -3e-4, 2e-4)  # ≈ 5 % of Ix, the issue's perturbation
 BIAS_NM = (0.004, -0.003, 0.002)
@@ -357,6 +358,34 @@ def test_sigma_e_modification_and_dead_zone():
 # ---------------------------------------------------------------------------------------------
 # The registry
 # ---------------------------------------------------------------------------------------------
+def _euler_rate_derivative(inertia_diag, omega, torque) -> np.ndarray:
+    """ω̇ of a rigid body with principal inertia ``inertia_diag`` (body axes) from Euler's
+    equations in vector form, I·ω̇ = τ − ω × (I·ω): no W1 in sight."""
+    inertia = np.diag(np.asarray(inertia_diag, dtype=float))
+    return np.linalg.solve(inertia, torque - np.cross(omega, inertia @ omega))
+
+
+def _assert_w1_is_the_gyroscopic_term(w1, inertia_diag, seed: int = 0) -> None:
+    """The paper's rate model with this W1, ω̇ = W1 ∘ (q·r, p·r, p·q) + τ/I (paper (3)), gives
+    the accelerations of Euler's equations for random rates and torques."""
+    rng = np.random.default_rng(seed)
+    w1, inertia_diag = np.asarray(w1, dtype=float), np.asarray(inertia_diag, dtype=float)
+    for _ in range(20):
+        omega, torque = rng.normal(0.0, 3.0, 3), rng.normal(0.0, 0.05, 3)
+        p, q, r = omega
+        model = w1 * np.array([q * r, p * r, p * q]) + torque / inertia_diag
+        np.testing.assert_allclose(model, _euler_rate_derivative(inertia_diag, omega, torque), rtol=1e-10, atol=1e-12)
+
+
+def test_w1_from_inertia_is_the_gyroscopic_term_of_euler_equations():
+    for inertia in (TRUE_DIAG, NOMINAL, (0.01, 0.02, 0.025), (0.003, 0.003, 0.006)):
+        _assert_w1_is_the_gyroscopic_term(w1_from_inertia(*inertia), inertia)
+    # Closed form: an axisymmetric body (Ix = Iy) has no coupling into the spin axis, and the
+    # other two are equal and opposite.
+    w1 = w1_from_inertia(0.004, 0.004, 0.007)
+    assert w1[2] == 0.0 and w1[0] == -w1[1] == pytest.approx((0.004 - 0.007) / 0.004, rel=1e-15)
+
+
 def test_registry_builds_every_estimator_with_defaults():
     assert set(ZOO) == {"rls", "iv", "composite", "concurrent", "drem"}
     data = clean_data()
@@ -367,11 +396,15 @@ def test_registry_builds_every_estimator_with_defaults():
         for k in range(30):
             est.update(data.signals(k, 0), data.dt_s)
         assert all(isinstance(v, float) and v > 0 for v in est.inertia_kg_m2)
-        assert np.allclose(est.w1, w1_from_inertia(*est.inertia_kg_m2)) or name == "composite"
-        assert isinstance(est.diagnostics(), dict)
+        if name != "composite":  # the composite law adapts W1 as a state of its own, not from Î
+            _assert_w1_is_the_gyroscopic_term(est.w1, est.inertia_kg_m2)
+        diagnostics = est.diagnostics()
+        assert diagnostics and all(np.all(np.isfinite(np.asarray(v, dtype=float))) for v in diagnostics.values())
+        assert diagnostics.get("regression_points", 1) > 0
         reset_batch(est, 2)
         est.update(data.signals(0), data.dt_s)
         assert all(np.shape(v) == (2,) for v in est.inertia_kg_m2)
     with pytest.raises(ValueError):
         make_estimator("kalman")
-    np.testing.assert_allclose(NOMINAL, [0.0069, 0.0069, 0.0129])
+    # The starting guess of these tests is the project's nominal vehicle (not a copy of a literal).
+    np.testing.assert_array_equal(NOMINAL, VehicleParams().inertia_kg_m2)

@@ -183,12 +183,14 @@ def test_dask_unreachable_scheduler_is_one_line_in_seconds(tmp_path):
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-FLIGHT_OUTCOMES: dict[str, int] = {}
+FLOWN = ("ok", "expectations-failed", "diverged")
+REFUSED = "refused with one line"
 
 
-def _fly_mutated(data, tmp_path_factory, capsys):
+def _fly_mutated(data, tmp_path_factory, capsys) -> str:
     """Mutated shipped scenarios, flown for a moment: a run folder with a strict summary (exit
-    0 or 1), or one line on stderr with exit 2; never a traceback."""
+    0 or 1), or one line on stderr with exit 2; never a traceback. Returns the outcome: the
+    summary's status, or REFUSED."""
     import yaml
     from test_schema import _mutate
 
@@ -205,29 +207,43 @@ def _fly_mutated(data, tmp_path_factory, capsys):
     lines = [line for line in err.splitlines() if line.strip() and not line.startswith(("warning:", "note:"))]
     if code == 2:
         assert len(lines) == 1 and lines[0].startswith("error: "), err[:2000]
-        FLIGHT_OUTCOMES["refused with one line"] = FLIGHT_OUTCOMES.get("refused with one line", 0) + 1
-    else:
-        assert code in (0, 1), (code, err[:2000])
-        summary = _strict(folder / "run" / "summary.json")
-        assert summary["status"] in ("ok", "expectations-failed", "diverged")
-        FLIGHT_OUTCOMES[summary["status"]] = FLIGHT_OUTCOMES.get(summary["status"], 0) + 1
+        return REFUSED
+    assert code in (0, 1), (code, err[:2000])
+    summary = _strict(folder / "run" / "summary.json")
+    assert summary["status"] in FLOWN
+    return summary["status"]
 
 
 FLY = dict(deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 
 
-@settings(max_examples=60, **FLY)
-@given(data=st.data())
-def test_fuzz_a_mutated_scenario_flies_or_is_one_line_exit_2(data, tmp_path_factory, capsys):
-    _fly_mutated(data, tmp_path_factory, capsys)
+def _flying_fuzz(examples: int, tmp_path_factory, capsys) -> dict[str, int]:
+    """Run the flying fuzz for ``examples`` mutations; the count of each outcome."""
+    outcomes: dict[str, int] = {}
+
+    @settings(max_examples=examples, **FLY)
+    @given(data=st.data())
+    def one(data):
+        outcome = _fly_mutated(data, tmp_path_factory, capsys)
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+
+    one()
+    return outcomes
+
+
+def _assert_both_sides_exercised(outcomes: dict[str, int], examples: int) -> None:
+    """The fuzz is not degenerate: it ran its examples, some mutations were refused in one line
+    and some flew (a fuzz whose mutations all fail to parse would test no flight)."""
+    assert set(outcomes) <= {REFUSED, *FLOWN}, outcomes
+    assert sum(outcomes.values()) >= examples // 2, outcomes
+    assert outcomes.get(REFUSED, 0) > 0, outcomes
+    assert sum(outcomes.get(k, 0) for k in FLOWN) > 0, outcomes
+
+
+def test_fuzz_a_mutated_scenario_flies_or_is_one_line_exit_2(tmp_path_factory, capsys):
+    _assert_both_sides_exercised(_flying_fuzz(60, tmp_path_factory, capsys), 60)
 
 
 @pytest.mark.slow
-@settings(max_examples=600, **FLY)
-@given(data=st.data())
-def test_fuzz_many_mutated_scenarios_fly_or_are_one_line_exit_2(data, tmp_path_factory, capsys):
-    _fly_mutated(data, tmp_path_factory, capsys)
-
-
-def test_zz_print_flying_fuzz_outcomes():
-    print("flying fuzz outcomes:", FLIGHT_OUTCOMES)
+def test_fuzz_many_mutated_scenarios_fly_or_are_one_line_exit_2(tmp_path_factory, capsys):
+    _assert_both_sides_exercised(_flying_fuzz(600, tmp_path_factory, capsys), 600)

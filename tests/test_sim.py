@@ -90,7 +90,10 @@ CONFIGURATIONS = [
 @pytest.mark.parametrize("cfg", CONFIGURATIONS, ids=lambda c: "-".join(str(v) for v in c.values()))
 def test_one_controller_for_one_flight_and_for_a_batch(cfg):
     """Every controller configuration the schema allows, flown by the single flight (floats in
-    mjcb_control) and by a batch (arrays on mujoco.batch): the same code, the same numbers."""
+    mjcb_control) and by a batch (arrays on mujoco.batch): the same code, the same numbers.
+    Both on the Python path (the compiled path would fly C on both sides; tests/test_compiled.py
+    compares C with this Python), and each side is checked to have flown it."""
+    from quadadapt.control.xp import ARRAY, FLOAT
     from quadadapt.sim.batch import BatchFlight
 
     scenario = _scenario(
@@ -100,8 +103,12 @@ def test_one_controller_for_one_flight_and_for_a_batch(cfg):
         simulation={"duration_s": 0.3},
         initial_state={"random_body_rates_rad_s": 0.3},
     )
-    single = Flight(scenario).run()
-    batched = BatchFlight([scenario, scenario], full_log=True).run()
+    one = Flight(scenario, path="python")
+    single = one.run()
+    batch = BatchFlight([scenario, scenario], full_log=True, path="python")
+    batched = batch.run()
+    assert one.path == batch.path == "python"
+    assert one.law.xp is FLOAT and batch.law.xp is ARRAY  # floats on one side, (N,) arrays on the other
     for flight in batched:
         assert single.log.keys() == flight.log.keys()
         for key in single.log:

@@ -77,17 +77,20 @@ ERRORS = {
 CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)
 
 
-# The Python files controller.c transcribes. A researcher who changes one of them must not get
-# the old C law silently: until the C file is brought in line and tests/test_compiled.py passes,
-# ``auto`` falls back to Python (with a note). Then set REFERENCE_DIGEST to reference_digest().
+# The Python files controller.c transcribes (its header names each one; tests/test_compiled.py
+# checks that both lists agree). A researcher who changes one of them must not get the old C
+# law silently: until the C file is brought in line and tests/test_compiled.py passes, ``auto``
+# falls back to Python (with a note). Then set REFERENCE_DIGEST to reference_digest().
 REFERENCE_FILES = ("control/law.py", "control/mixer.py", "control/xp.py", "control/kinematics.py",
-                   "estimators/paper.py")
-REFERENCE_DIGEST = "58367a22e429ccd8"
+                   "estimators/paper.py", "sim/recorder.py", "sim/loop.py", "sim/flight.py", "sim/monitor.py")
+REFERENCE_DIGEST = "3fcb2f20b4a8fde6"
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent.parent
 
 
-def reference_digest() -> str:
-    """sha256 (first 16 hex digits) of the Python reference files, as they are now."""
-    root = Path(__file__).resolve().parent.parent.parent
+def reference_digest(root: Path | None = None) -> str:
+    """sha256 (first 16 hex digits) of the Python reference files under ``root`` (default: this
+    package), as they are now."""
+    root = PACKAGE_ROOT if root is None else Path(root)
     h = hashlib.sha256()
     for name in REFERENCE_FILES:
         h.update(name.encode() + b"\0" + (root / name).read_bytes())

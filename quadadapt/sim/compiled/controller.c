@@ -1,7 +1,11 @@
-/* quadadapt's compiled fast path: the built-in control law (quadadapt/control/law.py), the
+/* quadadapt's compiled fast path: the built-in control law (quadadapt/control/law.py, with the
+ * Euler angles and J2 of control/kinematics.py and the float helpers of control/xp.py), the
  * mixer's saturation policy (control/mixer.py), the paper's adaptation law
- * (estimators/paper.py) and the recorder's per-update bookkeeping (sim/recorder.py), installed
- * as mjcb_control through a ctypes function pointer.
+ * (estimators/paper.py), the recorder's per-update bookkeeping (sim/recorder.py), in the order
+ * of sim/loop.py, and the single flight's callback (the write of ctrl and the divergence
+ * pre-check of sim/flight.py; the batch's pre-check is sim/monitor.py), installed as
+ * mjcb_control through a ctypes function pointer. Every Python file named here is in
+ * quadadapt.sim.compiled.REFERENCE_FILES, and the reverse (both checked by the tests).
  *
  * The Python code is the reference; this file transcribes it expression by expression, in the
  * same order of operations and with the same libm calls (atan2, asin, sin, cos, sqrt, fmod with
@@ -95,7 +99,7 @@ static double max_scale(const double base[4], const double delta[4], double f_mi
   return py_min(py_max(k, 0.0), 1.0);
 }
 
-/* The conservative part of flight.py's divergence test, at a period's end (sim/monitor.py). */
+/* The conservative part of the divergence test, at a period's end (sim/flight.py, sim/monitor.py). */
 static int suspect(const qa_flight *f, const mjData *d, const double *ref) {
   const double *q = d->qpos + f->q0, *v = d->qvel + f->v0;
   if (d->warning[mjWARN_BADQACC].number > 0) return 1;
