@@ -620,13 +620,6 @@ def _check_valid_scenario(s: Scenario, through_text: bool = True) -> None:
     assert check_json_schema(to_plain(s), schema, schema) == []
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _report_outcomes():
-    yield
-    if OUTCOMES:
-        print("\nfuzz outcomes:", dict(sorted(OUTCOMES.items())), "total", sum(OUTCOMES.values()))
-
-
 _schema_cache: dict = {}
 
 
@@ -713,7 +706,11 @@ def _run_fuzz(kind: str, examples: int, tmp_path_factory, monkeypatch) -> None:
         else:
             _fuzz_sweep(data, tmp, kind)
 
+    before = {k: OUTCOMES[(kind, k)] for k in ("valid", "refused with one line")}
     run()
+    # Not degenerate: the mutations reached both sides (some valid and checked, some refused).
+    for outcome, count in before.items():
+        assert OUTCOMES[(kind, outcome)] > count, (kind, outcome, dict(OUTCOMES))
 
 
 @pytest.mark.parametrize("kind,examples", [("scenario", 600), ("bytes", 300), ("sweep", 150)])
