@@ -185,3 +185,76 @@ def test_needs_general_inertia_follows_the_events():
     assert not build.needs_general_inertia([_scenario(**CASES["rotor-loss"])])
     # One flight of a batch is enough to make the batch's model general.
     assert build.needs_general_inertia([_scenario(), _scenario(**CASES["payload-attach-offset"])])
+
+
+# ---------------------------------------------------------------------------- property-based
+from hypothesis import HealthCheck, assume, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_small = st.floats(-0.03, 0.03, allow_nan=False)
+
+
+@st.composite
+def _moments(draw, low: float = 5e-5, high: float = 2e-3) -> tuple[float, float, float]:
+    """Principal moments of a physical body (each at most the sum of the other two)."""
+    a, b = draw(st.floats(low, high)), draw(st.floats(low, high))
+    return a, b, draw(st.floats(max(abs(a - b), low), a + b))
+
+
+_event = st.one_of(
+    st.builds(lambda m, c, i, attach: ("payload", m, c, i, 1 if attach else -1),
+              st.floats(0.005, 0.15), st.tuples(_small, _small, _small), _moments(), st.booleans()),
+    st.builds(lambda s: ("inertia_step", s), st.tuples(*[st.floats(0.8, 1.25)] * 3)),
+    st.builds(lambda r, f: ("rotor_loss", r, f), st.sampled_from(["rotor1", "rotor2", "rotor3", "rotor4"]),
+              st.floats(0.0, 0.9)),
+)
+
+
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(com=st.tuples(*[st.sampled_from([0.0, 0.004, -0.01])] * 3),
+       products=st.sampled_from([(0.0, 0.0, 0.0), (1e-4, -2e-5, 3e-5)]),
+       mode=st.sampled_from(["ideal", "limited"]), integrator=st.sampled_from(["euler", "rk4", "implicitfast"]),
+       events=st.lists(_event, min_size=1, max_size=3))
+def test_any_sequence_of_events_exports_and_simulates_as_compiled(com, products, mode, integrator, events):
+    """Any start and any sequence of mass and rotor events, applied as a flight applies them: the
+    exported model re-reads to the edited one, and the edited one accelerates as a vehicle
+    compiled from scratch with the final mass properties and gains."""
+    from quadadapt.plant.vehicle import RotorParams
+
+    perturbation = Perturbation(com_offset_m=com, products_kg_m2=products, inertia_scale=(1.2, 1.1, 0.9))
+    rotors = RotorParams(mode=mode)
+    start = build_model(None, perturbation, rotors, integrator=integrator)
+    props = [event_plant.MassProperties.of(start.truth)]
+    try:
+        for e in events:
+            if e[0] == "payload":
+                props.append(event_plant.with_payload(props[-1], e[1], e[2], e[3], e[4]))
+            elif e[0] == "inertia_step":
+                props.append(event_plant.with_inertia_scale(props[-1], e[1]))
+    except ValueError:  # an unphysical result (a heavier drop, a broken triangle): refused, not exported
+        assume(False)
+    general = any(not event_plant.in_body_frame(p) for p in props[1:])
+    v = build_model(None, perturbation, rotors, integrator=integrator, general_inertia=general)
+    d = v.new_data()
+    k = 1
+    for e in events:
+        if e[0] == "rotor_loss":
+            event_plant.scale_rotor(v.model, e[1], 1.0 - e[2])
+        else:
+            event_plant.apply_mass_properties(v.model, d, props[k])
+            k += 1
+    again = mujoco.MjModel.from_xml_string(v.to_xml())
+    assert_same_model(again, v.model)
+    # The physics oracle: the same vehicle compiled from scratch.
+    end = props[-1]
+    i = end.inertia_kg_m2
+    fresh = build_model(None, Perturbation(inertia_kg_m2=tuple(np.diag(i)), products_kg_m2=(i[0, 1], i[0, 2], i[1, 2]),
+                                           com_offset_m=tuple(end.com_m), mass_kg=end.mass_kg),
+                        rotors, integrator=integrator).model
+    fresh.actuator_gainprm[:] = v.model.actuator_gainprm
+    qpos = np.r_[0.1, -0.2, 1.1, 0.9, 0.1, -0.3, 0.2]
+    qpos[3:] /= np.linalg.norm(qpos[3:])
+    qvel = np.r_[0.3, -0.2, 0.1, 1.0, -2.0, 0.5]
+    ctrl = np.r_[1.2, 1.5, 1.1, 1.4, 0.0, 0.0, 0.0]
+    np.testing.assert_allclose(_qacc(v.model, qpos, qvel, ctrl, ctrl[:4]), _qacc(fresh, qpos, qvel, ctrl, ctrl[:4]),
+                               rtol=1e-9, atol=1e-10)
