@@ -125,6 +125,14 @@ def test_run_folder_model_xml_is_the_end_model_and_replays(tmp_path):
     assert scene.camera("chase").id >= 0
 
 
+def test_the_scene_model_exports_too():
+    """The viewer's scene (floor, light, chase camera) re-reads equal as well: cameras and lights
+    are written from the compiled model like the vehicle."""
+    v = build_model(scene=True)
+    assert v.model.ncam and v.model.nlight
+    assert_same_model(mujoco.MjModel.from_xml_string(v.to_xml()), v.model)
+
+
 def _qacc(model: mujoco.MjModel, qpos, qvel, ctrl, act) -> np.ndarray:
     d = mujoco.MjData(model)
     d.qpos[:], d.qvel[:], d.ctrl[:] = qpos, qvel, ctrl

@@ -309,7 +309,8 @@ def _enum_name(enum, value: int, prefix: str) -> str:
 def exact_xml(xml: str, model: mujoco.MjModel) -> str:
     """``xml`` (the spec's MJCF) with every field that the dynamics or a replay read written
     explicitly from the compiled ``model`` at full precision: options, the pose and mass
-    properties of every named body, the pose and size of every named geom and site, every
+    properties of every named body, the pose and size of every named geom and site, the pose
+    of every named camera and light, every
     actuator's transmission, ranges and dynamics/gain/bias (on the element, so no default class
     can override them) and the keyframes. Re-read with ``MjModel.from_xml_string`` it compiles
     to ``model`` in every array (bit for bit in tests/test_model_export.py; the compiler
@@ -357,6 +358,15 @@ def exact_xml(xml: str, model: mujoco.MjModel) -> str:
             if i >= 0:
                 pose(elem, getattr(model, f"{prefix}_pos")[i], getattr(model, f"{prefix}_quat")[i])
                 put(elem, "size", getattr(model, f"{prefix}_size")[i])
+    for elem in root.iter("camera"):  # the scene's chase camera (what a video sees)
+        i = mujoco.mj_name2id(model, obj.mjOBJ_CAMERA, elem.get("name", ""))
+        if i >= 0:
+            pose(elem, model.cam_pos[i], model.cam_quat[i])
+    for elem in root.iter("light"):
+        i = mujoco.mj_name2id(model, obj.mjOBJ_LIGHT, elem.get("name", ""))
+        if i >= 0:
+            put(elem, "pos", model.light_pos[i])
+            put(elem, "dir", model.light_dir[i])
     actuators = root.find("actuator")
     for elem in actuators if actuators is not None else []:
         i = mujoco.mj_name2id(model, obj.mjOBJ_ACTUATOR, elem.get("name", ""))
