@@ -115,7 +115,8 @@ def check_storage(model: mujoco.MjModel, props: MassProperties, body: str = BODY
     """Refuse mass properties that the compiled model cannot represent: a body compiled
     "simple" keeps a diagonal mass matrix (``dof_simplenum``, and the sparsity of ``M``), which
     ``mj_setConst`` does not rebuild, so a CoM off its origin or turned axes would be simulated
-    without the coupling terms (the angular acceleration ~10 % off for a 2 cm CoM shift)."""
+    without the coupling terms (the angular acceleration ~10 % off after a 0.1 kg payload 2 cm
+    from the centre)."""
     b = model.body(body).id
     simple = model.body_dofnum[b] > 0 and model.dof_simplenum[model.body_dofadr[b]] > 0
     if simple and not in_body_frame(props):
