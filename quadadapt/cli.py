@@ -1,7 +1,8 @@
 """Command line: ``quadadapt run | scenarios | validate | schema | compare | figures | view | replay | video | export | bench | sweep``.
 
 Exit codes: 0 the scenario's expectations hold (or every file is valid), 1 they do not,
-2 bad input (one line on stderr, no traceback).
+2 bad input (one line on stderr, no traceback), 130/143 interrupted (SIGINT/SIGTERM), 141 the
+output pipe was closed by its reader (``quadadapt schema | head``: quietly, like any Unix tool).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from quadadapt.errors import QuadadaptError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143
+EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE: the reader of our output closed the pipe early
 
 
 def positive_float(text: str) -> float:
@@ -246,43 +248,62 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from quadadapt.campaign.benchmark import load_suite, run_benchmark
     from quadadapt.campaign.sweep import dask_session
+    from quadadapt.results.outputs import discard_folder, stage_folder
 
     chosen = [x.strip() for x in args.estimators.split(",") if x.strip()] if args.estimators is not None else None
     suite = load_suite(args.suite, quick=args.quick, estimators=chosen)
     out = Path(args.out) if args.out else Path("runs") / f"benchmark-{suite.name}{'-quick' if args.quick else ''}"
+    tmp = stage_folder(out, "benchmark")  # refused or unwritable: one line, before anything starts
     distributed = args.scheduler is not None or args.workers is not None
     cases = len(suite.cases)
-    print(f"benchmark {suite.name}{' (--quick)' if args.quick else ''}: {cases} cases x {suite.resolved['seeds']['count']} seeds, "
-          f"{len(suite.flights)} flights, estimators {', '.join(suite.estimator_names)}" + (" on Dask" if distributed else ""),
-          flush=True)
-    with dask_session(args.scheduler, args.workers) as client:
-        board = run_benchmark(suite, out, client=client)
+    try:
+        print(f"benchmark {suite.name}{' (--quick)' if args.quick else ''}: {cases} cases x {suite.resolved['seeds']['count']} seeds, "
+              f"{len(suite.flights)} flights, estimators {', '.join(suite.estimator_names)}" + (" on Dask" if distributed else ""),
+              flush=True)
+        with dask_session(args.scheduler, args.workers) as client:
+            board = run_benchmark(suite, out, client=client, staged=tmp)
+    finally:
+        discard_folder(tmp)  # nothing left once the folder is in place; a failed start leaves no temporary
+    for note in board["run"].get("notes", []):
+        print(f"note: {note}; the scores are in {out / 'scoreboard.json'}, .md and .csv", file=sys.stderr)
+    if board.get("status") == "interrupted":
+        print(f"interrupted ({board['run']['interrupted']}) after {board['flights_done']} of {board['flights']} flights; "
+              f"what was flown is written to {out} (scoreboard.json: status interrupted, no scores)", file=sys.stderr)
+        return EXIT_SIGTERM if board["run"]["interrupted"] == "SIGTERM" else EXIT_SIGINT
     print((out / "scoreboard.md").read_text())
     print(f"{board['run']['flights']} flights in {board['run']['wall_time_s']:.1f} s wall; scoreboard: {out / 'scoreboard.md'}")
+    if board["run"].get("interrupted"):  # while drawing the figures: the scores are complete
+        return EXIT_SIGTERM if board["run"]["interrupted"] == "SIGTERM" else EXIT_SIGINT
     return EXIT_OK
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from quadadapt.results.run_folder import run_scenario
-    from quadadapt.campaign.sweep import Sweep, dask_session, run_sweep
+    from quadadapt.campaign.sweep import Sweep, check_full_logs, dask_session, run_sweep
+    from quadadapt.results.outputs import discard_folder, stage_folder
 
     sweep = Sweep(args.sweep)
+    full_logs = check_full_logs(sweep, args.full_logs)
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
+    tmp = stage_folder(out, "sweep")  # refused or unwritable: one line, before anything starts
     distributed = args.scheduler is not None or args.workers is not None
-    print(f"sweep {sweep.name}: {len(sweep.flights)} flights in {len(sweep.chunks())} chunks of up to {sweep.chunk_size}"
-          + (" on Dask" if distributed else ""), flush=True)
-    with dask_session(args.scheduler, args.workers) as client:
-        info = run_sweep(sweep, out, client=client)
+    try:
+        print(f"sweep {sweep.name}: {len(sweep.flights)} flights in {len(sweep.chunks())} chunks of up to {sweep.chunk_size}"
+              + (" on Dask" if distributed else ""), flush=True)
+        with dask_session(args.scheduler, args.workers) as client:
+            info = run_sweep(sweep, out, client=client, full_logs=full_logs, staged=tmp)
+    finally:
+        discard_folder(tmp)  # nothing left once the folder is in place; a failed start leaves no temporary
+    if info.get("interrupted"):
+        print(f"interrupted ({info['interrupted']}) after {info.get('flights_done', info['flights'])} of {info['flights']} "
+              f"flights; what was flown is written to {out} (sweep.json: status interrupted)", file=sys.stderr)
+        return EXIT_SIGTERM if info["interrupted"] == "SIGTERM" else EXIT_SIGINT
     print(f"{info['flights']} flights in {info['wall_time_s']:.1f} s wall")
     print(_table(["status", "flights"], [[k, str(v)] for k, v in info["statuses"].items()]))
     print(f"throughput {info['sim_steps_per_s'] / 1e6:.3f} M sim-steps/s ({info['control_path']} control path); "
           f"engine batch alone {info['engine_sim_steps_per_s'] / 1e6:.3f} M sim-steps/s, measured beside each chunk; "
           f"fraction {100 * info['fraction_of_engine_throughput']:.0f} % (median over chunks), "
           f"{info['threads']} batch thread(s)")
-    for i in args.full_logs:
-        if not 0 <= i < len(sweep.flights):
-            raise QuadadaptError(f"--full-logs: no flight {i} (the sweep has {len(sweep.flights)})")
-        run_scenario(sweep.scenarios[i], out / "flights" / f"{i:05d}")
+    for i in full_logs:
         print(f"full log of flight {i}: {out / 'flights' / f'{i:05d}'}")
     print(f"results: {out / 'results.csv'}")
     failing = info["flights"] - info["statuses"].get("ok", 0)
@@ -344,7 +365,7 @@ def _cmd_schema(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="quadadapt", description="A MuJoCo testbed for adaptive quadrotor control with online inertia identification.",
-                     epilog="Exit status: 0 expectations hold, 1 they do not (or a campaign has failing flights), 2 bad input, 130/143 interrupted (SIGINT/SIGTERM).")
+                     epilog="Exit status: 0 expectations hold, 1 they do not (or a campaign has failing flights), 2 bad input, 130/143 interrupted (SIGINT/SIGTERM), 141 output pipe closed early (| head).")
     parser.add_argument("--version", action="version", version=_version(), help="print the versions of quadadapt, mujoco and rerun-sdk, and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     run = sub.add_parser("run", help="fly a scenario and write a run folder")
@@ -447,7 +468,36 @@ def _on_sigterm(signum, frame) -> None:
     raise Interrupted("SIGTERM", EXIT_SIGTERM)
 
 
+def _quiet_stdout() -> None:
+    """After a closed pipe: point stdout at /dev/null, so that the interpreter's final flush of
+    what is still buffered does not fail a second time (the message "Exception ignored ...")."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no real stdout (captured by a caller): nothing to flush there
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns its exit status. Output piped into a reader that stops early
+    (``quadadapt schema | head``) ends the command quietly with :data:`EXIT_BROKEN_PIPE` (141,
+    what a shell reports for a writer ended by SIGPIPE), whichever command and wherever the
+    pipe closes, the interpreter's final flush included."""
+    try:
+        try:
+            code = _main(argv)
+        except SystemExit:  # --help, --version, argparse's errors: flush their output here too
+            sys.stdout.flush()
+            raise
+        sys.stdout.flush()  # a pipe closed by the reader shows here, not at interpreter exit
+        return code
+    except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
+        _quiet_stdout()
+        return EXIT_BROKEN_PIPE
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     # MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory; a
     # flight's warnings are in its MjData and summary already.
@@ -461,6 +511,8 @@ def main(argv: list[str] | None = None) -> int:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
+    except BrokenPipeError:  # before ``except Exception``, which would re-raise it; main() handles it
+        raise
     except QuadadaptError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -472,9 +524,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"interrupted ({exc})", file=sys.stderr)
             return getattr(exc, "exit_code", EXIT_SIGTERM)
         raise
-    except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return EXIT_OK
     finally:
         mujoco.set_mju_user_warning(previous_warning)
         if previous is not None:

@@ -185,7 +185,7 @@ def test_the_thousand_flight_campaign(tmp_path):
     """The README's 1,000-flight sweep: every flight completes, nearly all identify within 5 %
     in 10 s. (Its wall time is printed by the command, not asserted here.)"""
     sweep = Sweep(Path(__file__).resolve().parent.parent / "sweeps" / "inertia-1000.yaml")
-    info = run_sweep(sweep, tmp_path, progress=False, measure_engine=False)
+    info = run_sweep(sweep, tmp_path / "out", progress=False, measure_engine=False)
     assert info["flights"] == 1000 and info["statuses"]["diverged"] == 0
     assert info["statuses"]["ok"] >= 950
 

@@ -22,6 +22,11 @@ per-flight summaries and error series. Output folder::
                       estimator and axis), heatmap.png (case x estimator)
     suite.yaml        the suite as resolved (after --quick and --estimators)
     flights/NAME/     summary.json and scenario.yaml of every flight (quadadapt compare reads them)
+
+The folder is written whole and renamed into place, replacing an earlier benchmark folder (one
+with quadadapt's marker, :mod:`quadadapt.results.outputs`); any other existing folder is refused
+before anything flies. The scoreboard files are written before the figures; without matplotlib
+(``pip install 'quadadapt[figures]'``) the figures are left out with a note and the scores kept.
 """
 
 from __future__ import annotations
@@ -43,8 +48,10 @@ from pydantic import BeforeValidator, TypeAdapter, ValidationError
 from quadadapt.campaign.sweep import FlightBar
 from quadadapt.config.fields import Choice, Int, Num, SafeName, Section, Str, fail, record, render, short
 from quadadapt.config.loading import read_yaml
-from quadadapt.config.schema import _Record, dump_scenario, parse_scenario, to_plain
-from quadadapt.errors import ScenarioError
+from quadadapt.config.schema import MAX_ESTIMATORS, _Record, dump_scenario, parse_scenario, to_plain
+from quadadapt.config.sweepfile import MAX_FLIGHTS
+from quadadapt.errors import OutputError, ScenarioError
+from quadadapt.results.outputs import commit_folder, discard_folder, mark_folder, stage_folder
 from quadadapt.results import scores
 
 SERIES_HZ = 10.0  # error-against-time series kept per flight (figures, re-convergence)
@@ -162,16 +169,19 @@ def resolve_estimators(entries: list, chosen: list[str] | None = None) -> list[d
                             f"{', '.join(sorted(ZOO))}, or module:Class")
 
     suite = [entry(e) for e in entries]
-    by_name = {e.get("name", e.get("type")): e for e in suite}
+    by_name = {n: e for e in suite if isinstance(n := e.get("name", e.get("type")), str)}
     if chosen is None:
         out = suite
     else:
         out = [copy.deepcopy(by_name[c]) if c in by_name else entry(c) for c in chosen if c != "paper"]
     names = [e.get("name", e.get("type")) for e in out]
+    seen: set = set()
     for n in names:
-        if n == "paper" or names.count(n) > 1:
+        key = n if isinstance(n, str) else repr(n)  # a malformed entry's name is refused by the scenario later
+        if n == "paper" or key in seen:
             raise ScenarioError(f"estimators: {n!r} {'is the control-role entry' if n == 'paper' else 'is given twice'}; "
                                 "give each estimator a unique name")
+        seen.add(key)
     return out
 
 
@@ -219,9 +229,34 @@ def load_suite(name_or_path: str | None = None, *, quick: bool = False, estimato
         raise ScenarioError(f"{path}: {exc}") from None
 
 
+def flight_count(suite: SuiteFile, quick: bool = False) -> int:
+    """Paths × conditions × seeds × (1, or 2 with a baseline): the suite's flights, counted from
+    its axes without expanding anything."""
+    seeds = suite.quick.seeds if quick else suite.seeds.count
+    return len(suite.paths) * len(suite.conditions) * seeds * (1 if suite.baseline == "none" else 2)
+
+
+def check_size(suite: SuiteFile, quick: bool = False) -> None:
+    """At most :data:`MAX_FLIGHTS` flights (the sweep's bound) and :data:`MAX_ESTIMATORS`
+    estimators; one line naming the fields otherwise, before anything is expanded."""
+    total = flight_count(suite, quick)
+    if total > MAX_FLIGHTS:
+        seeds_field = "quick.seeds" if quick else "seeds.count"
+        seeds = suite.quick.seeds if quick else suite.seeds.count
+        raise ScenarioError(f"paths × conditions × {seeds_field}: the suite would have {total:,} flights "
+                            f"({len(suite.paths):,} paths × {len(suite.conditions):,} conditions × {seeds:,} seeds"
+                            + ("" if suite.baseline == "none" else f" × 2 with the {suite.baseline} baseline")
+                            + f"); at most {MAX_FLIGHTS:,}: split it")
+    if len(suite.estimators) > MAX_ESTIMATORS:
+        raise ScenarioError(f"estimators: at most {MAX_ESTIMATORS} (a flight carries every one), got {len(suite.estimators):,}")
+
+
 def expand(suite: SuiteFile, path: Path, *, quick: bool = False, estimators: list[str] | None = None) -> Suite:
     if not suite.paths or not suite.conditions:
         raise ScenarioError("a suite needs at least one path and one condition")
+    check_size(suite, quick)
+    if estimators is not None and len(estimators) > MAX_ESTIMATORS:
+        raise ScenarioError(f"--estimators: at most {MAX_ESTIMATORS}, got {len(estimators):,}")
     if isinstance(suite.base, str):
         base_path = (path.parent / suite.base).resolve()
         base = read_yaml(base_path, "scenario") if base_path.is_file() else None
@@ -306,13 +341,17 @@ def fly_chunk(flights: list[dict], threads: int = 1, series_hz: float = SERIES_H
     them); per flight its summary and error series. Plain data in and out (Dask tasks)."""
     from quadadapt.results.summary import build_summary
     from quadadapt.sim.batch import BatchFlight
-    from quadadapt.sim.flight import Flight
+    from quadadapt.sim.flight import Flight, Interrupted
 
     scenarios = [parse_scenario(f, source=f["name"]) for f in flights]
     try:
         results = BatchFlight(scenarios, nthread=threads).run()
     except ScenarioError:  # something a batch does not fly (products of inertia, ...)
-        results = [Flight(s).run() for s in scenarios]
+        results = []
+        for s in scenarios:
+            results.append(Flight(s).run())
+            if results[-1].interrupted:  # a flight alone keeps a signal to itself: the campaign stops
+                raise Interrupted(results[-1].interrupted, 143 if results[-1].interrupted == "SIGTERM" else 130)
     out = []
     for s, r in zip(scenarios, results):
         step = max(1, int(round(s.logging.rate_hz / series_hz)))
@@ -322,8 +361,12 @@ def fly_chunk(flights: list[dict], threads: int = 1, series_hz: float = SERIES_H
     return out
 
 
-def fly(suite: Suite, client=None, progress: bool = True) -> tuple[list[dict], dict[str, Any]]:
-    """Every flight's {"summary", "series"} in the suite's order, and timings."""
+def fly(suite: Suite, client=None, progress: bool = True) -> tuple[list[dict | None], dict[str, Any]]:
+    """Every flight's {"summary", "series"} in the suite's order, and timings. Interrupted
+    (SIGINT, SIGTERM), the flights not flown are None and ``timing["interrupted"]`` names the
+    signal."""
+    from quadadapt.sim.flight import Interrupted
+
     groups = chunks(suite)
     payloads = [[suite.flights[i]["raw"] for i in ids] for ids in groups]
     results: list[dict | None] = [None] * len(suite.flights)
@@ -338,12 +381,17 @@ def fly(suite: Suite, client=None, progress: bool = True) -> tuple[list[dict], d
         futures = client.map(fly_chunk, payloads, [suite.file.threads] * len(payloads), pure=False, retries=3)
         where = {f.key: ids for f, ids in zip(futures, groups)}
         completed = ((where[f.key], f.result()) for f in as_completed(futures))
-    for ids, out in completed:
-        for i, r in zip(ids, out):
-            results[i] = r
-        bar.finished(len(ids))
-    bar.close()
-    return results, {"flying_wall_time_s": time.perf_counter() - started, "chunks": len(groups)}
+    interrupted = None
+    try:
+        for ids, out in completed:
+            for i, r in zip(ids, out):
+                results[i] = r
+            bar.finished(len(ids))
+    except (KeyboardInterrupt, Interrupted) as exc:  # keep the flights flown; the caller reports it
+        interrupted = getattr(exc, "signal_name", None) or "SIGINT"
+    finally:
+        bar.close()
+    return results, {"flying_wall_time_s": time.perf_counter() - started, "chunks": len(groups), "interrupted": interrupted}
 
 
 # ---------------------------------------------------------------------------- scoring
@@ -554,29 +602,96 @@ def figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Pa
     return written
 
 
-def run_benchmark(suite: Suite, out_dir: str | Path, *, client=None, progress: bool = True, make_figures: bool = True) -> dict[str, Any]:
+FIGURES_INSTALL = "pip install 'quadadapt[figures]'"
+
+
+def draw_figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Path) -> str | None:
+    """:func:`figures`, guarded: None when drawn, else one line saying why not (matplotlib not
+    installed: what to install; a figure that fails to draw: its error). Never raises for a
+    figure, so the scores already written are kept."""
+    try:
+        figures(suite, results, board, folder)
+    except ImportError as exc:
+        if (exc.name or "").split(".")[0] == "matplotlib" or "matplotlib" in str(exc):
+            return f"figures not drawn: matplotlib is not installed ({FIGURES_INSTALL})"
+        return f"figures not drawn: {short_error(exc)}"
+    except Exception as exc:  # noqa: BLE001 - a plotting failure must not lose the scores
+        return f"figures not drawn: {short_error(exc)}"
+    return None
+
+
+def short_error(exc: BaseException) -> str:
+    """An exception as one short line: its type and the first line of its message."""
+    text = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def run_benchmark(suite: Suite, out_dir: str | Path, *, client=None, progress: bool = True, make_figures: bool = True,
+                  staged: Path | None = None) -> dict[str, Any]:
     """Fly the suite, score it, write the output folder; returns the scoreboard (with a ``run``
-    entry: timings and where it ran, the only part that differs between a local and a Dask run)."""
+    entry: timings and where it ran, the only part that differs between a local and a Dask run;
+    ``run["notes"]``: figures that were not drawn, and why).
+
+    The folder is written whole (in ``staged``, the temporary folder of
+    :func:`~quadadapt.results.outputs.stage_folder`, made here when not given) and renamed onto
+    ``out_dir``, replacing an earlier benchmark folder entirely. The scoreboard files come before
+    the figures, so a figure that cannot be drawn loses nothing. Interrupted (SIGINT, SIGTERM),
+    the folder keeps the flights flown and a ``scoreboard.json`` with ``status: interrupted`` and
+    no scores; ``run["interrupted"]`` names the signal."""
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    tmp = staged if staged is not None else stage_folder(out, "benchmark")
+    try:
+        board = _run_into(suite, tmp, client, progress, make_figures)
+    except OSError as exc:
+        discard_folder(tmp)
+        raise OutputError(f"--out {out}: could not write the benchmark folder: {exc.strerror or exc}") from None
+    except BaseException:
+        discard_folder(tmp)
+        raise
+    commit_folder(tmp, out, "benchmark")
+    return board
+
+
+def _run_into(suite: Suite, out: Path, client, progress: bool, make_figures: bool) -> dict[str, Any]:
     started = time.perf_counter()
     results, timing = fly(suite, client=client, progress=progress)
-    board = scoreboard(suite, results)
+    interrupted = timing.pop("interrupted")
     for f, r in zip(suite.flights, results):
+        if r is None:
+            continue
         folder = out / "flights" / f["name"]
         folder.mkdir(parents=True, exist_ok=True)
         (folder / "summary.json").write_text(json.dumps(r["summary"], indent=2) + "\n")
         (folder / "scenario.yaml").write_text(dump_scenario(parse_scenario(f["raw"], source=f["name"])))
+        mark_folder(folder, "run")
     (out / "suite.yaml").write_text(yaml.safe_dump(suite.resolved, sort_keys=False))
+    run = {**timing, "flights": len(suite.flights), "distributed": client is not None}
+    if interrupted is not None:
+        done = sum(r is not None for r in results)
+        board: dict[str, Any] = {"suite": suite.name, "quick": suite.quick, "status": "interrupted",
+                                 "estimators": suite.estimator_names, "flights_done": done, "flights": len(suite.flights)}
+        board["run"] = {**run, "wall_time_s": time.perf_counter() - started, "interrupted": interrupted}
+        (out / "scoreboard.json").write_text(json.dumps(board, indent=2) + "\n")
+        return board
+    board = {**scoreboard(suite, results), "status": "complete"}
+    board["run"] = {**run, "wall_time_s": time.perf_counter() - started}  # flying and scoring; figures after
+    (out / "scoreboard.json").write_text(json.dumps(board, indent=2) + "\n")
     (out / "scoreboard.md").write_text(markdown(board))
     rows = csv_rows(board)
     with open(out / "scoreboard.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
         writer.writeheader()
         writer.writerows(rows)
+    notes = []
     if make_figures:
-        figures(suite, results, board, out / "figures")
-    board["run"] = {**timing, "wall_time_s": time.perf_counter() - started, "flights": len(suite.flights),
-                    "distributed": client is not None}
-    (out / "scoreboard.json").write_text(json.dumps(board, indent=2) + "\n")
+        from quadadapt.sim.flight import Interrupted
+
+        try:
+            note = draw_figures(suite, results, board, out / "figures")
+        except (KeyboardInterrupt, Interrupted) as exc:  # the scores are complete: keep them
+            note = "figures interrupted; the scores are complete"
+            board["run"]["interrupted"] = getattr(exc, "signal_name", None) or "SIGINT"
+        if note is not None:
+            notes.append(note)
+    board["run"]["notes"] = notes
     return board

@@ -7,8 +7,14 @@ complete scenario, validated like any other. Flights are flown in chunks of ``ch
 results are the same either way. Output folder::
 
     results.csv               one row per flight: its parameters and summary numbers
-    flights/NNNNN/summary.json, scenario.yaml   per flight (feeds ``quadadapt compare``)
-    sweep.json                wall time, throughput, and the engine's batch throughput
+    flights/NNNNN/summary.json, scenario.yaml   per flight (feeds ``quadadapt compare``); with
+                              ``--full-logs`` a complete run folder
+    sweep.json                status (complete or interrupted), wall time, throughput, and the
+                              engine's batch throughput
+
+The folder is written whole and renamed into place, replacing an earlier sweep folder (one with
+quadadapt's marker, :mod:`quadadapt.results.outputs`); any other existing folder is refused before
+anything flies.
 
 Memory stays bounded: a chunk keeps only the log columns its summaries need; a flight's full
 log comes from flying its ``scenario.yaml`` alone (``--full-logs``), which gives the same numbers.
@@ -23,14 +29,15 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterable, Iterator
 
 import mujoco
 import mujoco.batch
 import numpy as np
 
 from quadadapt.config.sweepfile import DISTRIBUTIONS, RANDOM_KEYS, SWEEP_KEYS, is_sweep_file, load_sweep  # noqa: F401
-from quadadapt.errors import ScenarioError
+from quadadapt.errors import OutputError, ScenarioError
+from quadadapt.results.outputs import commit_folder, discard_folder, mark_folder, stage_folder
 from quadadapt.scenario import Scenario, dump_scenario, parse_scenario
 
 
@@ -165,6 +172,15 @@ class FlightBar:
         self.bar.close()
 
 
+def check_full_logs(sweep: Sweep, full_logs: Iterable[int]) -> list[int]:
+    """The ``--full-logs`` flight numbers, each checked against the sweep (before anything flies)."""
+    chosen = list(dict.fromkeys(full_logs))
+    for i in chosen:
+        if not 0 <= i < len(sweep.flights):
+            raise ScenarioError(f"--full-logs: no flight {i} (the sweep has {len(sweep.flights)}: 0 to {len(sweep.flights) - 1})")
+    return chosen
+
+
 def run_sweep(
     sweep: Sweep,
     out_dir: str | Path,
@@ -172,10 +188,40 @@ def run_sweep(
     client=None,
     progress: bool = True,
     measure_engine: bool = True,
+    full_logs: Iterable[int] = (),
+    staged: Path | None = None,
 ) -> dict[str, Any]:
     """Fly every flight of ``sweep``; write the output folder; return ``sweep.json``'s content.
-    With a Dask ``client`` each chunk is a task (retried if its worker is lost)."""
+    With a Dask ``client`` each chunk is a task (retried if its worker is lost). ``full_logs``:
+    flights also flown alone into full run folders. ``staged``: the temporary folder from
+    :func:`~quadadapt.results.outputs.stage_folder` (made here when not given).
+
+    The folder is written whole (a hidden sibling renamed onto ``out_dir``), so a rerun replaces
+    an earlier sweep there entirely. Interrupted (SIGINT, SIGTERM), it keeps the flights flown:
+    their folders and rows, and ``sweep.json`` with ``status: interrupted``; the returned
+    ``info["interrupted"]`` names the signal."""
     out = Path(out_dir)
+    full_logs = check_full_logs(sweep, full_logs)
+    tmp = staged if staged is not None else stage_folder(out, "sweep")
+    try:
+        info = _fly_sweep(sweep, tmp, client, progress, measure_engine, full_logs)
+    except OSError as exc:
+        discard_folder(tmp)
+        raise OutputError(f"--out {out}: could not write the sweep folder: {exc.strerror or exc}") from None
+    except BaseException:
+        discard_folder(tmp)
+        raise
+    commit_folder(tmp, out, "sweep")
+    return info
+
+
+def _interrupt_name(exc: BaseException) -> str:
+    return getattr(exc, "signal_name", None) or "SIGINT"
+
+
+def _fly_sweep(sweep: Sweep, out: Path, client, progress: bool, measure_engine: bool, full_logs: list[int]) -> dict[str, Any]:
+    from quadadapt.sim.flight import Interrupted
+
     (out / "flights").mkdir(parents=True, exist_ok=True)
     chunks = sweep.chunks()
     total = len(sweep.flights)
@@ -184,38 +230,39 @@ def run_sweep(
     bar = FlightBar(total, progress)
     payloads = [[sweep.flights[i] for i in ids] for ids in chunks]
     chunk_walls, steps, fractions, engine_rates, paths = [], 0, [], [], set()
-    if client is None:
-        completed = ((ids, run_chunk(payload, sweep.threads, measure_engine, bar.within(len(ids))))
-                     for ids, payload in zip(chunks, payloads))
-    else:
-        from distributed import as_completed
+    interrupted = None
+    try:
+        if client is None:
+            completed = ((ids, run_chunk(payload, sweep.threads, measure_engine, bar.within(len(ids))))
+                         for ids, payload in zip(chunks, payloads))
+        else:
+            from distributed import as_completed
 
-        futures = client.map(run_chunk, payloads, [sweep.threads] * len(payloads), [measure_engine] * len(payloads),
-                             pure=False, retries=3)
-        where = {f.key: ids for f, ids in zip(futures, chunks)}
-        completed = ((where[f.key], f.result()) for f in as_completed(futures))
-    for ids, result in completed:
-        for i, s in zip(ids, result["summaries"]):
-            summaries[i] = s
-        chunk_walls.append(result["wall_s"])
-        steps += result["physics_steps"]
-        paths.add(result["path"])
-        if "engine_sim_steps_per_s" in result:  # measured beside this chunk, on its worker
-            engine_rates.append(result["engine_sim_steps_per_s"])
-            fractions.append(result["physics_steps"] / result["wall_s"] / result["engine_sim_steps_per_s"])
-        bar.finished(len(ids))
-    bar.close()
+            futures = client.map(run_chunk, payloads, [sweep.threads] * len(payloads), [measure_engine] * len(payloads),
+                                 pure=False, retries=3)
+            where = {f.key: ids for f, ids in zip(futures, chunks)}
+            completed = ((where[f.key], f.result()) for f in as_completed(futures))
+        for ids, result in completed:
+            for i, s in zip(ids, result["summaries"]):
+                s = dict(s)
+                s["wall_time_s"] = None  # a flight in a batch has no wall time of its own
+                _write_flight(out / "flights" / f"{i:05d}", s, sweep.scenarios[i])
+                summaries[i] = s
+            chunk_walls.append(result["wall_s"])
+            steps += result["physics_steps"]
+            paths.add(result["path"])
+            if "engine_sim_steps_per_s" in result:  # measured beside this chunk, on its worker
+                engine_rates.append(result["engine_sim_steps_per_s"])
+                fractions.append(result["physics_steps"] / result["wall_s"] / result["engine_sim_steps_per_s"])
+            bar.finished(len(ids))
+    except (KeyboardInterrupt, Interrupted) as exc:  # keep what is flown; the caller reports the signal
+        interrupted = _interrupt_name(exc)
+    finally:
+        bar.close()
     flying_wall = time.perf_counter() - started
 
-    rows = []
-    for i, (scenario, params, s) in enumerate(zip(sweep.scenarios, sweep.parameters, summaries)):
-        folder = out / "flights" / f"{i:05d}"
-        folder.mkdir(exist_ok=True)
-        s = dict(s)
-        s["wall_time_s"] = None  # a flight in a batch has no wall time of its own
-        (folder / "summary.json").write_text(json.dumps(s, indent=2) + "\n")
-        (folder / "scenario.yaml").write_text(dump_scenario(scenario))
-        rows.append(_row(i, params, s))
+    done = [i for i, s in enumerate(summaries) if s is not None]
+    rows = [_row(i, sweep.parameters[i], summaries[i]) for i in done]
     columns = list(dict.fromkeys(k for r in rows for k in r))
     with open(out / "results.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=columns)
@@ -223,8 +270,10 @@ def run_sweep(
         writer.writerows(rows)
     wall = time.perf_counter() - started
 
+    flown = [summaries[i] for i in done]
     info: dict[str, Any] = {
         "name": sweep.name,
+        "status": "complete" if interrupted is None else "interrupted",
         "flights": total,
         "chunks": len(chunks),
         "chunk_size": sweep.chunk_size,
@@ -233,19 +282,40 @@ def run_sweep(
         "flight_time_s": float(sum(chunk_walls)),  # the batches alone (on Dask: summed over workers)
         "physics_steps": steps,
         "sim_steps_per_s": steps / max(sum(chunk_walls), 1e-12),
-        "statuses": {k: sum(1 for s in summaries if s["status"] == k) for k in ("ok", "expectations-failed", "diverged")},
+        "statuses": {k: sum(1 for s in flown if s["status"] == k) for k in ("ok", "expectations-failed", "diverged")},
         "distributed": client is not None,
         "control_path": "/".join(sorted(paths)),
         "threads": sweep.threads,
     }
-    if measure_engine:
+    if interrupted is not None:
+        info["interrupted"] = interrupted
+        info["flights_done"] = len(done)
+    if measure_engine and engine_rates:
         # Each chunk's throughput against the engine alone measured right after it, in the same
         # process (interleaved, so load changes move both); the median over the chunks.
         info["engine_sim_steps_per_s"] = float(np.median(engine_rates))
         info["fraction_of_engine_throughput"] = float(np.median(fractions))
         info["fraction_per_chunk"] = fractions
+    if interrupted is None and full_logs:
+        from quadadapt.results.run_folder import run_scenario
+
+        info["full_logs"] = []
+        for i in full_logs:  # each a complete run folder in place of the flight's summary folder
+            summary = run_scenario(sweep.scenarios[i], out / "flights" / f"{i:05d}")
+            info["full_logs"].append(i)
+            if summary.get("interrupted"):
+                info.update(status="interrupted", interrupted=summary["interrupted"])
+                break
     (out / "sweep.json").write_text(json.dumps(info, indent=2) + "\n")
     return info
+
+
+def _write_flight(folder: Path, summary: dict, scenario: Scenario) -> None:
+    """A flight's summary folder (a run folder without a log: quadadapt compare and view read it)."""
+    folder.mkdir(exist_ok=True)
+    (folder / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (folder / "scenario.yaml").write_text(dump_scenario(scenario))
+    mark_folder(folder, "run")
 
 
 DASK_CONNECT_TIMEOUT_S = 5.0

@@ -13,6 +13,10 @@ and is neither the working folder nor one of its parents. Anything else (``.``, 
 folder holding a user's file, a file) is refused with one line before any work starts, so no
 user file is ever replaced or deleted.
 
+A folder is written whole (:func:`stage_folder`, :func:`commit_folder`): into a hidden sibling
+``.NAME.partial-PID`` and renamed into place when complete, so the target is the earlier folder or
+the new one, never a mix of the two.
+
 A file target (``export --out``, ``video --out``, ``bench --json``) must carry a suffix of its
 format and must not be a folder; it is written through a temporary sibling and renamed into
 place (:func:`atomic_path`), so it is either the old file or the complete new one.
@@ -23,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 from pathlib import Path
 from typing import Iterable, Iterator
 
@@ -124,6 +129,74 @@ def mark_folder(folder: str | Path, kind: str) -> None:
     except metadata.PackageNotFoundError:  # run from a source tree without an install
         version = "unknown"
     (Path(folder) / MARKER).write_text(json.dumps({"kind": kind, "writer": f"quadadapt {version}"}) + "\n")
+
+
+_SUFFIX_ROOM = 40  # the temporary and old-folder names add at most this many bytes
+
+
+def stage_folder(out: str | Path, kind: str, flag: str = "--out") -> Path:
+    """Check ``out`` (:func:`check_folder_target`) and create the empty hidden sibling to write
+    the new folder in, proving it writable; returns it. Raises :class:`OutputError` (one line
+    naming ``flag``): a refused target, a name too long, a read-only or full file system."""
+    resolved = check_folder_target(out, kind, flag)
+    name = resolved.name
+    if not name:
+        raise OutputError(f"{flag} {out}: not a usable {kind} folder name")
+    try:
+        limit = os.pathconf(resolved.parent if resolved.parent.exists() else "/", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    if len(name.encode()) + _SUFFIX_ROOM > limit:
+        raise OutputError(f"{flag} {out}: the folder name is too long ({len(name.encode())} bytes; "
+                          f"at most {limit - _SUFFIX_ROOM})")
+    try:
+        resolved.parent.mkdir(parents=True, exist_ok=True)
+        tmp = resolved.parent / f".{name}.partial-{os.getpid()}"
+        if tmp.exists():  # left by an earlier process of the same id that was killed
+            shutil.rmtree(tmp)
+        tmp.mkdir()
+        probe = tmp / ".write-test"
+        probe.write_bytes(b"0")
+        probe.unlink()
+    except OSError as exc:
+        raise OutputError(f"{flag} {out}: cannot write the {kind} folder here: {_oserror(exc)}") from None
+    return tmp
+
+
+def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--out") -> None:
+    """Mark the finished folder ``tmp`` (from :func:`stage_folder`) as ``kind`` and rename it onto
+    ``out``, replacing the earlier folder there; the target is checked again first (it may have
+    changed while the folder was being made). On failure ``tmp`` is removed and ``out`` is left
+    as it was; OS errors become :class:`OutputError`."""
+    tmp, out = Path(tmp), Path(out)
+    try:
+        mark_folder(tmp, kind)
+        target = check_folder_target(out, kind, flag)
+        old = None
+        if target.exists():
+            old = target.parent / f".{target.name}.old-{os.getpid()}"
+            if old.exists():
+                shutil.rmtree(old)
+            target.rename(old)
+        try:
+            tmp.rename(target)
+        except OSError:
+            if old is not None:  # put the earlier folder back
+                old.rename(target)
+            raise
+    except OSError as exc:
+        discard_folder(tmp)
+        raise OutputError(f"{flag} {out}: could not write the {kind} folder: {_oserror(exc)}") from None
+    except BaseException:
+        discard_folder(tmp)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def discard_folder(tmp: str | Path) -> None:
+    """Remove a temporary folder from :func:`stage_folder` (nothing else is ever removed)."""
+    shutil.rmtree(tmp, ignore_errors=True)
 
 
 def check_file_target(out: str | Path, suffixes: Iterable[str], flag: str = "--out") -> Path:

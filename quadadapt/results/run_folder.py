@@ -15,7 +15,6 @@ of :mod:`quadadapt.results.outputs`) is ever replaced; anything else is refused 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from pathlib import Path
 from typing import Any, Callable
@@ -23,13 +22,12 @@ from typing import Any, Callable
 import numpy as np
 
 from quadadapt.errors import OutputError
-from quadadapt.results.outputs import check_folder_target, mark_folder
+from quadadapt.results.outputs import commit_folder, stage_folder
 from quadadapt.scenario import Scenario, dump_scenario
 from quadadapt.sim.flight import Flight, FlightResult
 from quadadapt.results.summary import build_summary
 
 SUMMARY, LOG, RECORDING, SCENARIO, MODEL = "summary.json", "flight.npz", "recording.rrd", "scenario.yaml", "model.xml"
-_SUFFIX_ROOM = 40  # the temporary and old-run names add at most this many bytes
 
 
 def _oserror(exc: OSError) -> str:
@@ -39,43 +37,7 @@ def _oserror(exc: OSError) -> str:
 def prepare_output(out_dir: str | Path) -> Path:
     """Check that ``out_dir`` can become a run folder and create its temporary sibling; returns
     the temporary folder. Raises :class:`OutputError` (one line) otherwise."""
-    out = Path(out_dir)
-    check_folder_target(out, "run")
-    name = out.resolve().name
-    if not name:
-        raise OutputError(f"{out}: not a usable run folder name")
-    try:
-        limit = os.pathconf(out.resolve().parent if out.resolve().parent.exists() else "/", "PC_NAME_MAX")
-    except (OSError, ValueError):
-        limit = 255
-    if len(name.encode()) + _SUFFIX_ROOM > limit:
-        raise OutputError(f"{out}: the folder name is too long ({len(name.encode())} bytes; at most {limit - _SUFFIX_ROOM})")
-    try:
-        out.resolve().parent.mkdir(parents=True, exist_ok=True)
-        tmp = out.resolve().parent / f".{name}.partial-{os.getpid()}"
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir()
-        probe = tmp / ".write-test"
-        probe.write_bytes(b"0")
-        probe.unlink()
-    except OSError as exc:
-        raise OutputError(f"{out}: cannot write the run folder here: {_oserror(exc)}") from None
-    return tmp
-
-
-def _commit(tmp: Path, out: Path) -> None:
-    """Move the finished temporary folder into place, replacing an earlier run."""
-    out = out.resolve()
-    old = None
-    if out.exists():
-        old = out.parent / f".{out.name}.old-{os.getpid()}"
-        if old.exists():
-            shutil.rmtree(old)
-        out.rename(old)
-    tmp.rename(out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+    return stage_folder(out_dir, "run")
 
 
 def write_run_folder(result: FlightResult, out_dir: str | Path, tmp: Path | None = None) -> dict[str, Any]:
@@ -96,9 +58,7 @@ def write_run_folder(result: FlightResult, out_dir: str | Path, tmp: Path | None
             files["recording"] = RECORDING
         summary["files"] = files
         (tmp / SUMMARY).write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        mark_folder(tmp, "run")
-        check_folder_target(out, "run")  # again: the folder may have changed during the flight
-        _commit(tmp, out)
+        commit_folder(tmp, out, "run")  # checks the target again: it may have changed during the flight
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise OutputError(f"{out}: could not write the run folder: {_oserror(exc)}") from None
