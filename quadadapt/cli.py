@@ -271,7 +271,9 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
               f"what was flown is written to {out} (scoreboard.json: status interrupted, no scores)", file=sys.stderr)
         return EXIT_SIGTERM if board["run"]["interrupted"] == "SIGTERM" else EXIT_SIGINT
     print((out / "scoreboard.md").read_text())
-    print(f"{board['run']['flights']} flights in {board['run']['wall_time_s']:.1f} s wall; scoreboard: {out / 'scoreboard.md'}")
+    figures = f", figures {board['run']['figures_wall_time_s']:.1f} s" if "figures_wall_time_s" in board["run"] else ""
+    print(f"{board['run']['flights']} flights in {board['run']['wall_time_s']:.1f} s wall (flying and scores{figures}); "
+          f"scoreboard: {out / 'scoreboard.md'}")
     if board["run"].get("interrupted"):  # while drawing the figures: the scores are complete
         return EXIT_SIGTERM if board["run"]["interrupted"] == "SIGTERM" else EXIT_SIGINT
     return EXIT_OK

@@ -686,6 +686,7 @@ def _run_into(suite: Suite, out: Path, client, progress: bool, make_figures: boo
     if make_figures:
         from quadadapt.sim.flight import Interrupted
 
+        drawing = time.perf_counter()
         try:
             note = draw_figures(suite, results, board, out / "figures")
         except (KeyboardInterrupt, Interrupted) as exc:  # the scores are complete: keep them
@@ -693,5 +694,6 @@ def _run_into(suite: Suite, out: Path, client, progress: bool, make_figures: boo
             board["run"]["interrupted"] = getattr(exc, "signal_name", None) or "SIGINT"
         if note is not None:
             notes.append(note)
+        board["run"]["figures_wall_time_s"] = time.perf_counter() - drawing  # returned only: scoreboard.json was written before the figures
     board["run"]["notes"] = notes
     return board
