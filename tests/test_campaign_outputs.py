@@ -229,6 +229,30 @@ def test_a_full_logs_number_outside_the_sweep_is_refused_before_flying(inputs, t
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_users_folder_made_at_the_target_meanwhile_is_kept_and_so_are_the_flights(kind, inputs, tmp_path, monkeypatch,
+                                                                                    capsys):
+    """The target is checked again before the new folder is renamed onto it: a folder of the
+    user's made there during the campaign stops it; the new folder is kept beside it, named."""
+    out = tmp_path / "out"
+    module, name = (sweep_mod, "run_chunk") if kind == "sweep" else (benchmark_mod, "fly_chunk")
+    real = getattr(module, name)
+
+    def user_meanwhile(*args, **kwargs):
+        out.mkdir(exist_ok=True)
+        (out / "notes.txt").write_text("written during the campaign")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(module, name, user_meanwhile)
+    code = main(_command(kind, inputs, str(out)))
+    err = "\n".join(line for line in capsys.readouterr().err.splitlines() if not line.startswith("note:"))
+    assert code == 2 and err.count("\n") == 0 and err.startswith("error: --out") and "kept as" in err, err
+    assert _tree(out) == {"notes.txt": b"written during the campaign"}
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith("out.new-")]
+    assert len(kept) == 1 and folder_kind(kept[0]) == kind and str(kept[0]) in err
+    assert (kept[0] / "flights").is_dir() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
 # ---------------------------------------------------------------------------- accepted targets
 def _sweep_file(inputs: Path, values: list[float]) -> Path:
     path = inputs / f"sweep-{len(values)}.yaml"

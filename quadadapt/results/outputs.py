@@ -167,11 +167,19 @@ def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--ou
     """Mark the finished folder ``tmp`` (from :func:`stage_folder`) as ``kind`` and rename it onto
     ``out``, replacing the earlier folder there; the target is checked again first (it may have
     changed while the folder was being made). On failure ``tmp`` is removed and ``out`` is left
-    as it was; OS errors become :class:`OutputError`."""
+    as it was; OS errors become :class:`OutputError`. Where the target became something
+    quadadapt may not replace (a user's file put there meanwhile), the finished folder is kept
+    beside it as ``NAME.new-PID`` and the error names it: hours of flights are not thrown away."""
     tmp, out = Path(tmp), Path(out)
     try:
         mark_folder(tmp, kind)
-        target = check_folder_target(out, kind, flag)
+        try:
+            target = check_folder_target(out, kind, flag)
+        except OutputError as exc:
+            kept = tmp.parent / f"{tmp.name.removeprefix('.').split('.partial-')[0]}.new-{os.getpid()}"
+            tmp.rename(kept)
+            raise OutputError(f"{exc} (it changed while this {kind} was made; the new {kind} folder is kept as "
+                              f"{kept})") from None
         old = None
         if target.exists():
             old = target.parent / f".{target.name}.old-{os.getpid()}"
