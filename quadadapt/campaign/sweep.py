@@ -326,7 +326,7 @@ def dask_client(scheduler: str | None, workers: int | None):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise ScenarioError("sweep: Dask is not installed; pip install -e '.[dask]'") from None
+        raise ScenarioError("sweep: Dask is not installed; pip install 'quadadapt[dask]'") from None
     if scheduler is not None:
         if not scheduler.strip():
             raise ScenarioError("--scheduler: empty address; give host:port (or tcp://host:port), or use --workers N")
