@@ -125,36 +125,47 @@ def test_file_targets_need_their_suffix_and_are_written_whole(tmp_path):
     assert out.read_text() == "new"
 
 
-_NAMES = st.sampled_from(["summary.json", "flight.npz", "scenario.yaml", "model.xml", "figures", "notes.txt",
-                          "thesis.tex", "results.csv", "data", ".hidden", MARKER])
+_OWN = ("summary.json", "flight.npz", "scenario.yaml", "model.xml")
+_NAMES = st.sampled_from([*_OWN, "figures", "notes.txt", "thesis.tex", "results.csv", "data", ".hidden"])
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(names=st.lists(_NAMES, max_size=5, unique=True), marker_kind=st.sampled_from([None, "run", "sweep", "garbage"]))
-def test_any_folder_is_either_recognised_or_left_byte_for_byte(tmp_path_factory, names, marker_kind):
-    """The rule, over generated folders: accepted only when empty, marked as a run, or holding
-    only a run's own files; whatever is refused is left exactly as it was."""
+@settings(max_examples=80, deadline=None)
+@given(names=st.lists(_NAMES, max_size=5, unique=True), marker_kind=st.sampled_from([None, "run", "sweep", "garbage"]),
+       own_figure=st.booleans())
+def test_any_folder_is_either_recognised_or_left_byte_for_byte(tmp_path_factory, names, marker_kind, own_figure):
+    """The rule, over generated folders: accepted exactly when the folder holds nothing but a
+    run's own entries (a marker of another kind refuses it); a marker does not make a user's
+    file ours. Whatever is refused is left exactly as it was."""
     root = tmp_path_factory.mktemp("target")
     for name in names:
-        if name == MARKER:
-            continue
         if name in ("figures", "data"):
             (root / name).mkdir()
-            (root / name / "inner.bin").write_bytes(os.urandom(8))
+            inner = "fig1_body_rates.png" if name == "figures" and own_figure else "inner.bin"
+            (root / name / inner).write_bytes(os.urandom(8))
         else:
             (root / name).write_bytes(os.urandom(16))
     if marker_kind is not None:
         (root / MARKER).write_text('{"kind": "%s"}' % marker_kind if marker_kind != "garbage" else "not json")
     before = _tree(root)
-    user_files = [n for n in names if n in ("notes.txt", "thesis.tex", "results.csv", "data", ".hidden")]
     try:
         check_folder_target(root, "run")
         accepted = True
     except OutputError as exc:
         accepted = False
         assert "\n" not in str(exc)
-    if marker_kind == "run" or not (set(names) - {MARKER}) and marker_kind in (None, "garbage"):
-        assert accepted
-    elif user_files and marker_kind != "run":
-        assert not accepted
+    ours = all(n in _OWN or (n == "figures" and own_figure) for n in names)
+    assert accepted == (ours and marker_kind != "sweep")
     assert _tree(root) == before
+
+
+def test_a_users_file_in_a_marked_run_folder_keeps_it_from_being_replaced(tmp_path, capsys):
+    target = tmp_path / "run"
+    assert _fly(tmp_path, str(target), capsys)[0] == 0
+    (target / "analysis.ipynb").write_text("{}")
+    (target / "figures").mkdir()
+    code, err = _fly(tmp_path, str(target), capsys)
+    assert code == 2 and "also holds files quadadapt did not write" in err
+    assert (target / "analysis.ipynb").read_text() == "{}"
+    (target / "analysis.ipynb").unlink()
+    (target / "figures" / "mine.txt").write_text("x")  # deeper down counts too
+    assert _fly(tmp_path, str(target), capsys)[0] == 2 and (target / "figures" / "mine.txt").exists()

@@ -5,9 +5,9 @@ Every folder quadadapt writes (a run folder, a sweep's or a benchmark's output f
 replaces an existing folder only when that folder
 
 - is empty, or
-- carries the marker of the same kind, or
-- was written before the marker existed and holds nothing but that kind's own entries
-  (:data:`KNOWN_ENTRIES`),
+- holds nothing but that kind's own entries (:data:`KNOWN_ENTRIES`, down into its
+  ``flights/`` and ``figures/``) and carries the marker of the same kind, or none (a folder
+  written before the marker existed),
 
 and is neither the working folder nor one of its parents. Anything else (``.``, ``..``, a
 folder holding a user's file, a file) is refused with one line before any work starts, so no
@@ -62,20 +62,45 @@ def folder_kind(folder: str | Path) -> str | None:
     return kind if isinstance(kind, str) else None
 
 
-def _looks_like(folder: Path, kind: str) -> bool:
-    """True when every entry of ``folder`` is one that ``kind``'s folders held before markers."""
+def _only_own(folder: Path, kind: str) -> bool:
+    """True when every entry of ``folder`` is one that quadadapt writes into a ``kind`` folder:
+    its known names, a ``flights/`` of run folders, a ``figures/`` of figure files (checked down
+    to the files), and nothing else. A marker alone is not enough: a user's file put into a
+    folder quadadapt wrote is still the user's."""
     known = KNOWN_ENTRIES[kind]
+    if folder_kind(folder) not in (None, kind):
+        return False
     try:
-        names = [p.name for p in folder.iterdir()]
+        entries = list(folder.iterdir())
     except OSError:
         return False
-    for name in names:
-        if name in known or name == MARKER:
+    for entry in entries:
+        name = entry.name
+        if entry.is_symlink():
+            return False
+        if name == MARKER or name.startswith(".write-test"):
             continue
-        if kind == "figures" and name.startswith("fig") and name.endswith(_FIGURE_SUFFIXES):
+        if kind == "figures" or (name == "figures" and kind in ("run", "benchmark")):
+            if kind == "figures":
+                if entry.is_file() and (name in known or name.endswith(_FIGURE_SUFFIXES)):
+                    continue
+                return False
+            if not entry.is_dir() or not _only_own(entry, "figures"):
+                return False
             continue
-        return False
-    return bool(names)
+        if name == "flights" and kind in ("sweep", "benchmark"):
+            if not entry.is_dir():
+                return False
+            for flight in entry.iterdir():
+                if flight.is_symlink() or not flight.is_dir() or not _only_own(flight, "run"):
+                    return False
+            continue
+        if name not in known or entry.is_dir() != (name in _FOLDER_ENTRIES):
+            return False
+    return True
+
+
+_FOLDER_ENTRIES = frozenset({"figures", "flights"})
 
 
 def _contains_cwd(folder: Path) -> bool:
@@ -112,10 +137,14 @@ def check_folder_target(out: str | Path, kind: str, flag: str = "--out") -> Path
     if empty:
         return resolved
     found = folder_kind(path)
-    if found == kind or (found is None and _looks_like(path, kind)):
+    if found in (kind, None) and _only_own(path, kind):
         return resolved
-    what = f"a quadadapt {found} folder, not a {kind} folder" if found in KNOWN_ENTRIES else \
-        f"a folder that quadadapt did not write (it holds files that are not a {kind} folder's)"
+    if found in KNOWN_ENTRIES and found != kind:
+        what = f"a quadadapt {found} folder, not a {kind} folder"
+    elif found == kind:
+        what = f"a quadadapt {kind} folder that also holds files quadadapt did not write"
+    else:
+        what = f"a folder that quadadapt did not write (it holds files that are not a {kind} folder's)"
     raise OutputError(f"{flag} {out}: is {what}; quadadapt replaces only its own {kind} folders; "
                       f"choose a new or empty folder")
 
