@@ -28,27 +28,47 @@ def sweep_dir() -> Path:
     return _folder("quadadapt.sweeps")
 
 
+def _shipped(folder: Path) -> dict[str, Path]:
+    return {p.stem: p for p in sorted(folder.glob("*.yaml"))}
+
+
 def shipped_scenarios() -> dict[str, Path]:
     """Shipped scenario name → file, sorted by name."""
-    return {p.stem: p for p in sorted(scenario_dir().glob("*.yaml"))}
+    return _shipped(scenario_dir())
 
 
-def find_scenario(name_or_path: str) -> Path:
-    """A scenario file given as a path, or a shipped scenario given by name (``identify``).
-    A path that exists wins over a shipped name; anything else is returned as the path it
-    names, so the loader reports it."""
+def shipped_sweeps() -> dict[str, Path]:
+    """Shipped sweep name → file, sorted by name."""
+    return _shipped(sweep_dir())
+
+
+def _find(name_or_path: str | Path, shipped: dict[str, Path]) -> Path:
+    # A path that exists, or anything that looks like a path (a suffix, a folder), is taken as
+    # given; only a bare name that is not a file here means a shipped file.
     path = Path(name_or_path)
     if path.exists() or path.suffix or len(path.parts) > 1:
         return path
-    return shipped_scenarios().get(name_or_path, path)
+    return shipped.get(str(name_or_path), path)
 
 
-def describe_shipped() -> list[tuple[str, str]]:
-    """(name, first sentence of its description) for every shipped scenario."""
+def find_scenario(name_or_path: str | Path) -> Path:
+    """A scenario file given as a path, or a shipped scenario given by name (``identify``).
+    A path that exists wins over a shipped name; anything else is returned as the path it
+    names, so the loader reports it."""
+    return _find(name_or_path, shipped_scenarios())
+
+
+def find_sweep(name_or_path: str | Path) -> Path:
+    """A sweep file given as a path, or a shipped sweep given by name (``small``), by the rule
+    of :func:`find_scenario`."""
+    return _find(name_or_path, shipped_sweeps())
+
+
+def _describe(files: dict[str, Path]) -> list[tuple[str, str]]:
     import yaml  # only here: listing reads the files
 
     out = []
-    for name, path in shipped_scenarios().items():
+    for name, path in files.items():
         try:
             text = str((yaml.safe_load(path.read_text()) or {}).get("description", "")).strip()
         except yaml.YAMLError:
@@ -56,3 +76,13 @@ def describe_shipped() -> list[tuple[str, str]]:
         first = " ".join(text.split()).split(". ")[0].rstrip(".")
         out.append((name, first))
     return out
+
+
+def describe_shipped() -> list[tuple[str, str]]:
+    """(name, first sentence of its description) for every shipped scenario."""
+    return _describe(shipped_scenarios())
+
+
+def describe_shipped_sweeps() -> list[tuple[str, str]]:
+    """(name, first sentence of its description) for every shipped sweep."""
+    return _describe(shipped_sweeps())

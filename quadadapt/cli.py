@@ -229,17 +229,20 @@ def _version() -> str:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    from quadadapt.assets import find_scenario, find_sweep, shipped_scenarios
     from quadadapt.campaign.bench import format_bench, run_bench, write_bench
+    from quadadapt.results.outputs import check_file_target
     from quadadapt.scenario import load_scenario
 
-    from quadadapt.assets import find_scenario, shipped_scenarios
-
+    # Where the numbers go is checked before anything is measured (minutes of flying).
+    json_path = check_file_target(args.json, [".json"], "--json")
     paths = args.scenarios or [str(p) for p in shipped_scenarios().values()]
     scenarios = [load_scenario(find_scenario(p)) for p in paths]
-    report = run_bench(scenarios, args.duration, args.rounds, args.path, args.sweep, args.flights, args.sweep_duration)
+    sweep = str(find_sweep(args.sweep)) if args.sweep is not None else None
+    report = run_bench(scenarios, args.duration, args.rounds, args.path, sweep, args.flights, args.sweep_duration)
     print(format_bench(report))
-    write_bench(report, args.json)
-    print(f"written: {args.json}")
+    write_bench(report, json_path)
+    print(f"written: {json_path}")
     return EXIT_OK
 
 
@@ -266,7 +269,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     from quadadapt.results.run_folder import run_scenario
     from quadadapt.campaign.sweep import Sweep, dask_session, run_sweep
 
-    sweep = Sweep(args.sweep)
+    from quadadapt.assets import find_sweep
+
+    sweep = Sweep(find_sweep(args.sweep))
     out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
     distributed = args.scheduler is not None or args.workers is not None
     print(f"sweep {sweep.name}: {len(sweep.flights)} flights in {len(sweep.chunks())} chunks of up to {sweep.chunk_size}"
@@ -322,13 +327,18 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _cmd_scenarios(args: argparse.Namespace) -> int:
-    from quadadapt.assets import describe_shipped, scenario_dir
+    from quadadapt.assets import describe_shipped, describe_shipped_sweeps, scenario_dir, sweep_dir
 
     rows = describe_shipped()
-    width = max(len(name) for name, _ in rows)
+    sweeps = describe_shipped_sweeps()
+    width = max(len(name) for name, _ in rows + sweeps)
     for name, text in rows:
         print(f"{name:<{width}}  {text}")
     print(f"(in {scenario_dir()}; fly one with: quadadapt run NAME)")
+    print("sweeps:")
+    for name, text in sweeps:
+        print(f"{name:<{width}}  {text}")
+    print(f"(in {sweep_dir()}; fly one with: quadadapt sweep NAME)")
     return EXIT_OK
 
 
@@ -397,19 +407,22 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--out", help="output file (default: RUN_DIR/flight.csv or flight.parquet)")
     export.set_defaults(func=_cmd_export)
     bench = sub.add_parser("bench", help="closed-loop cost against plain MuJoCo stepping")
-    bench.add_argument("scenarios", nargs="*", help="scenario files (default: every shipped scenario)")
+    bench.add_argument("scenarios", nargs="*", help="scenario files or names of shipped scenarios (default: every shipped "
+                       "scenario); one the compiled path cannot fly is measured on the Python path, with a note saying why")
     bench.add_argument("--duration", type=positive_float, help="fly each for this many seconds instead of its own duration")
     bench.add_argument("--rounds", type=positive_int, default=3,
                        help="interleaved rounds of floor and flights (default 3); medians and spreads are over these")
     bench.add_argument("--path", choices=("both", "python", "compiled"), default="both",
                        help="which control path(s) to measure (default both)")
-    bench.add_argument("--sweep", help="also measure a chunk of this sweep on mujoco.batch against the engine alone")
+    bench.add_argument("--sweep", help="also measure a chunk of this sweep (a file, or the name of a shipped sweep) on "
+                                       "mujoco.batch against the engine alone")
     bench.add_argument("--flights", type=positive_int, help="flights of --sweep to fly (default: its chunk size)")
     bench.add_argument("--sweep-duration", type=positive_float, help="fly the sweep's flights for this many seconds")
-    bench.add_argument("--json", default="bench.json", help="where to write the numbers (default bench.json)")
+    bench.add_argument("--json", default=str(Path("runs") / "bench.json"), metavar="FILE",
+                       help="where to write the numbers, a .json file, checked before measuring (default: runs/bench.json)")
     bench.set_defaults(func=_cmd_bench)
     sweep = sub.add_parser("sweep", help="a campaign of flights on mujoco.batch, locally or on Dask")
-    sweep.add_argument("sweep", help="sweep YAML file")
+    sweep.add_argument("sweep", help="sweep YAML file, or the name of a shipped sweep (see: quadadapt scenarios)")
     sweep.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
     where = sweep.add_mutually_exclusive_group()
     where.add_argument("--scheduler", help="address of a Dask scheduler")
@@ -430,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     benchmark.add_argument("--quick", action="store_true", help="the suite's quick form (fewer seeds, shorter flights)")
     benchmark.add_argument("--out", help="output folder (default: runs/benchmark-<suite>[-quick])")
     benchmark.set_defaults(func=_cmd_benchmark)
-    scenarios = sub.add_parser("scenarios", help="list the shipped scenarios, one line each")
+    scenarios = sub.add_parser("scenarios", help="list the shipped scenarios and sweeps, one line each")
     scenarios.set_defaults(func=_cmd_scenarios)
     validate = sub.add_parser("validate", help="check scenario files without flying them")
     validate.add_argument("scenarios", nargs="+", metavar="FILE", help="scenario or sweep files, or names of shipped scenarios")

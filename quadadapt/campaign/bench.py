@@ -14,6 +14,10 @@ per scenario the cost of writing its run folder. ``--sweep`` does the same for a
 sweep on ``mujoco.batch``: the engine alone (one ``Batch.step`` call, same flights, same steps)
 interleaved with the batch on each path, reported as the fraction of the engine's throughput
 (CPU time here is ``process_time``: the batch's threads included).
+
+A scenario (or sweep) that the compiled path does not fly yet (shadow estimators, realism
+stages, ...) is measured on the Python path alone, with a note saying why in plain words; a
+``--duration`` shorter than a scenario's events leaves those events out, with a note.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ import numpy as np
 
 from quadadapt.config.build import build_vehicle
 from quadadapt.errors import QuadadaptError
+from quadadapt.results.outputs import write_text_atomic
 from quadadapt.results.run_folder import write_run_folder
 from quadadapt.scenario import Scenario
 from quadadapt.sim import compiled
@@ -53,10 +58,66 @@ def _spread(values: list[float]) -> dict[str, float]:
     return {"median": statistics.median(values), "min": min(values), "max": max(values)}
 
 
-def _with_duration(scenario: Scenario, duration_s: float | None) -> Scenario:
+def _with_duration(scenario: Scenario, duration_s: float | None) -> tuple[Scenario, str | None]:
+    """The scenario cut to ``duration_s`` (None: as it is), and a note when events at or after
+    the cut had to be left out (a flight holds only events inside it)."""
     if duration_s is None:
-        return scenario
-    return dataclasses.replace(scenario, simulation=dataclasses.replace(scenario.simulation, duration_s=duration_s))
+        return scenario, None
+    kept = tuple(e for e in scenario.events if e.t_s < duration_s)
+    note = None
+    if len(kept) < len(scenario.events):
+        dropped = sorted({f"{e.t_s:g}" for e in scenario.events if e.t_s >= duration_s}, key=float)
+        note = f"its events at {', '.join(dropped)} s are left out of the {duration_s:g} s flight"
+    simulation = dataclasses.replace(scenario.simulation, duration_s=duration_s)
+    return dataclasses.replace(scenario, simulation=simulation, events=kept), note
+
+
+# What the compiled path's reasons name (quadadapt.sim.compiled.run.unsupported) for a flight's
+# realism stages: the scenario says which stage it is.
+_REALISM_STAGES = {"io", "sensors", "wind", "events", "disturbances"}
+_PLURAL = ("shadow ", "robust ", "log ")
+
+
+def _realism_parts(scenario: Scenario) -> list[str]:
+    parts = []
+    if getattr(scenario.sensors, "type", "identity") != "identity":
+        parts.append("sensors")
+    if scenario.actuation.delay_periods > 0:
+        parts.append("actuation delay")
+    if not scenario.wind.calm:
+        parts.append("wind")
+    if scenario.events:
+        parts.append("events")
+    return parts
+
+
+def plain_reason(reason: str, scenario: Scenario | None = None) -> str:
+    """``compiled.Unavailable``'s text as a reader would say it: ``unsupported configuration: io``
+    becomes ``realism (sensors) is not compiled yet``; with the scenario, every part of it that
+    the compiled path lacks is named (shadow estimators and realism), not only the first."""
+    prefix = "unsupported configuration: "
+    if not reason.startswith(prefix):
+        return reason
+    what = reason[len(prefix):]
+    realism = _realism_parts(scenario) if scenario is not None else []
+    parts = []
+    if what == "shadow estimators" or (scenario is not None and scenario.estimators):
+        parts.append("shadow estimators")
+    if what in _REALISM_STAGES or realism:
+        parts.append(f"realism ({', '.join(realism or [what])})")
+    if what != "shadow estimators" and what not in _REALISM_STAGES:
+        parts.insert(0, what)
+    plural = len(parts) > 1 or parts[0].startswith(_PLURAL)
+    return f"{' and '.join(parts)} {'are' if plural else 'is'} not compiled yet"
+
+
+def compiled_problem(scenario: Scenario) -> str | None:
+    """Why the compiled path cannot fly ``scenario`` (in plain words), or None when it can."""
+    try:
+        Flight(scenario, path="compiled").choose_path()
+    except compiled.Unavailable as exc:
+        return plain_reason(str(exc), scenario)
+    return None
 
 
 def available_paths(requested: str) -> tuple[list[str], str | None]:
@@ -81,7 +142,16 @@ def engine_floor(vehicle: Any, physics_steps: int) -> tuple[float, float]:
 
 def bench_scenario(scenario: Scenario, duration_s: float | None = None, rounds: int = 3,
                    paths: tuple[str, ...] | list[str] = PATHS, write_folder: bool = True) -> dict[str, Any]:
-    scenario = _with_duration(scenario, duration_s)
+    """One scenario's ratios to the engine floor on each of ``paths`` (``duration_s``: s of
+    flight instead of its own). Its ``notes`` say what was measured differently and why."""
+    scenario, cut_note = _with_duration(scenario, duration_s)
+    notes = [cut_note] if cut_note else []
+    paths = list(paths)
+    if "compiled" in paths:
+        why = compiled_problem(scenario)
+        if why is not None:
+            paths = [p for p in paths if p != "compiled"] or ["python"]
+            notes.append(f"measured on the Python path only: {why}")
     vehicle = build_vehicle(scenario)
     samples: dict[str, dict[str, list[float]]] = {p: {"wall": [], "cpu": [], "wall_s": [], "cpu_s": []} for p in paths}
     floor_wall, floor_cpu = [], []
@@ -111,6 +181,7 @@ def bench_scenario(scenario: Scenario, duration_s: float | None = None, rounds: 
         "control_updates": result.control_updates, "rounds": rounds,
         "engine_floor_wall_s": _spread(floor_wall), "engine_floor_cpu_s": _spread(floor_cpu),
         "engine_us_per_step": 1e6 * statistics.median(floor_wall) / max(result.physics_steps, 1),
+        "paths": paths, "notes": notes,
     }
     for p in paths:
         s = samples[p]
@@ -134,7 +205,15 @@ def bench_sweep(path: str | Path, flights: int | None, duration_s: float | None,
 
     sweep = Sweep(path)
     count = min(len(sweep.scenarios), flights if flights is not None else sweep.chunk_size)
-    scenarios = [_with_duration(s, duration_s) for s in sweep.scenarios[:count]]
+    cut = [_with_duration(s, duration_s) for s in sweep.scenarios[:count]]
+    scenarios = [s for s, _ in cut]
+    notes = list(dict.fromkeys(n for _, n in cut if n))
+    paths = list(paths)
+    if "compiled" in paths:
+        why = compiled_problem(scenarios[0])  # what decides the path is shared by a batch's flights
+        if why is not None:
+            paths = [p for p in paths if p != "compiled"] or ["python"]
+            notes.append(f"measured on the Python path only: {why}")
     threads = sweep.threads
     base = scenarios[0]
     steps = int(round(base.simulation.duration_s / base.control_dt_s)) * base.steps_per_control
@@ -158,7 +237,8 @@ def bench_sweep(path: str | Path, flights: int | None, duration_s: float | None,
             ratios[p]["wall"].append((done / wall) / (count * steps / ew))
             ratios[p]["cpu"].append((done / max(cpu, 1e-9)) / (count * steps / max(ec, 1e-9)))
     out: dict[str, Any] = {"sweep": sweep.name, "flights": count, "threads": threads, "rounds": rounds,
-                           "physics_steps_per_flight": steps, "engine_sim_steps_per_s": _spread(engine_rates)}
+                           "physics_steps_per_flight": steps, "engine_sim_steps_per_s": _spread(engine_rates),
+                           "paths": paths, "notes": notes}
     for p in paths:
         out[p] = {"fraction_wall": _spread(ratios[p]["wall"]), "fraction_cpu": _spread(ratios[p]["cpu"])}
     return out
@@ -175,6 +255,7 @@ def _bar(items: list) -> Any:
 
 def run_bench(scenarios: list[Scenario], duration_s: float | None = None, rounds: int = 3, path: str = "both",
               sweep: str | None = None, flights: int | None = None, sweep_duration_s: float | None = None) -> dict[str, Any]:
+    """The whole report of ``quadadapt bench`` (``path``: both / python / compiled)."""
     paths, missing = available_paths(path)
     report: dict[str, Any] = {
         "machine": {"platform": platform.platform(), "processor": platform.processor(), "python": platform.python_version(),
@@ -192,28 +273,36 @@ def _r(spread: dict[str, float], digits: int = 2) -> str:
 
 
 def format_bench(report: dict[str, Any]) -> str:
+    """The report as the table ``quadadapt bench`` prints, with one note line per scenario that
+    was measured differently (and why)."""
     lines = []
     if report.get("compiled_unavailable"):
         lines.append(f"compiled path not measured: {report['compiled_unavailable']}")
+    for r in report["results"]:
+        lines += [f"note: {r['scenario']}: {n}" for n in r.get("notes", [])]
+    if "sweep" in report:
+        lines += [f"note: sweep {report['sweep']['sweep']}: {n}" for n in report["sweep"].get("notes", [])]
     lines.append("ratio to the engine floor (mj_step, constant controls, same model and steps), median [min-max] of "
                  "interleaved rounds; wall and CPU (thread) time")
-    header = f"{'scenario':<12}{'path':<10}{'steps':>9}{'floor µs/step':>14}{'wall ratio':>20}{'CPU ratio':>20}{'µs/update':>11}{'x real':>8}"
+    w = max([12] + [len(r["scenario"]) + 2 for r in report["results"]])
+    header = f"{'scenario':<{w}}{'path':<10}{'steps':>9}{'floor µs/step':>14}{'wall ratio':>20}{'CPU ratio':>20}{'µs/update':>11}{'x real':>8}"
     lines.append(header)
     for r in report["results"]:
-        for p in report["paths"]:
+        for p in r.get("paths", report["paths"]):
             x = r[p]
-            lines.append(f"{r['scenario']:<12}{p:<10}{r['physics_steps']:>9}{r['engine_us_per_step']:>14.2f}"
+            lines.append(f"{r['scenario']:<{w}}{p:<10}{r['physics_steps']:>9}{r['engine_us_per_step']:>14.2f}"
                          f"{_r(x['ratio_wall']):>20}{_r(x['ratio_cpu']):>20}{x['us_per_control_update']:>11.1f}"
                          f"{x['real_time_factor']:>8.1f}")
     if "sweep" in report:
         s = report["sweep"]
         lines.append(f"sweep {s['sweep']}: {s['flights']} flights x {s['physics_steps_per_flight']} steps, {s['threads']} "
                      f"thread(s); engine alone {s['engine_sim_steps_per_s']['median'] / 1e6:.3f} M sim-steps/s")
-        for p in report["paths"]:
+        for p in s.get("paths", report["paths"]):
             lines.append(f"  {p:<10} fraction of the engine's throughput: wall {_r(s[p]['fraction_wall'])}, "
                          f"CPU {_r(s[p]['fraction_cpu'])}")
     return "\n".join(lines)
 
 
 def write_bench(report: dict[str, Any], path: str | Path) -> None:
-    Path(path).write_text(json.dumps(report, indent=2) + "\n")
+    """Write the report as JSON, atomically (the old file or the whole new one)."""
+    write_text_atomic(path, json.dumps(report, indent=2) + "\n")
