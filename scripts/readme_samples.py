@@ -4,8 +4,8 @@
     python scripts/readme_samples.py --check   # exit 1 if README.md differs (wall times aside)
 
 Each sample is a fenced block between ``<!-- sample: NAME -->`` and ``<!-- /sample -->`` in
-README.md; NAME is one of :data:`SAMPLES`. The runs are flown into a temporary folder (about
-30 s on 2 cores).
+README.md; NAME is a key of what :func:`samples` returns. The runs are flown into a temporary
+folder (about 40 s on 2 cores).
 """
 
 from __future__ import annotations
@@ -45,12 +45,19 @@ def samples(root: Path) -> dict[str, str]:
     got["export"] = _run(["export", str(run), "--format", "csv"], root)
     figures = _run(["figures", str(run), "--format", "png,pdf", "--dpi", "150"], root).splitlines()
     got["figures"] = "\n".join(figures[:4] + [f"... ({len(figures) - 4} more)"]) + "\n"
+    got["sweep"] = _run(["sweep", "small", "--out", str(root / "sweep-small")], root)
+    got["bench"] = _run(["bench", "identify", "payload-drop", "--duration", "2", "--rounds", "3",
+                         "--json", str(root / "bench.json")], root)
     return got
+
+
+# Lines whose numbers are timings: a bench table row, a throughput, a wall time.
+_TIMED = re.compile(r"wall|sim-steps/s|^\S+\s+(python|compiled)\s+\d")
 
 
 def _normal(text: str) -> str:
     """Wall-clock numbers vary from run to run: left out of --check."""
-    return "\n".join(re.sub(r"[\d.]+", "#", line) if "wall" in line else line for line in text.splitlines())
+    return "\n".join(re.sub(r"[\d.]+", "#", line) if _TIMED.search(line) else line for line in text.splitlines())
 
 
 def main() -> int:
