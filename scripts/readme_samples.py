@@ -57,7 +57,8 @@ _TIMED = re.compile(r"wall|sim-steps/s|^\S+\s+(python|compiled)\s+\d")
 
 def _normal(text: str) -> str:
     """Wall-clock numbers vary from run to run: left out of --check."""
-    return "\n".join(re.sub(r"[\d.]+", "#", line) if _TIMED.search(line) else line for line in text.splitlines())
+    return "\n".join(re.sub(r"\s*[\d.]+", " #", line) if _TIMED.search(line) else line
+                     for line in text.splitlines())
 
 
 def main() -> int:

@@ -93,6 +93,8 @@ def estimator_summaries(result: FlightResult, true_diag: np.ndarray) -> dict[str
 
 
 def build_summary(result: FlightResult) -> dict[str, Any]:
+    """The summary of a flight (what ``summary.json`` holds): status, true / initial / final
+    inertia (kg·m²) and signed errors (%), tracking, rotors, excitation, every expectation."""
     scenario = result.scenario
     truth = result.vehicle.truth
     true_diag = truth.diag_kg_m2
