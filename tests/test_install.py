@@ -1,5 +1,6 @@
-"""A plain (non-editable) install carries the model and the shipped scenarios: build the wheel,
-unpack it into a folder of its own, and fly ``identify`` by name from outside the repository."""
+"""A plain (non-editable) install carries the model, the shipped scenarios, sweeps and suites:
+build the wheel, unpack it into a folder of its own, and from outside the repository fly
+``identify``, the ``small`` sweep and ``bench`` by name, and run the README's Python block."""
 
 from __future__ import annotations
 
@@ -40,3 +41,25 @@ def test_wheel_runs_a_shipped_scenario_by_name_from_outside_the_repository(tmp_p
     summary = json.loads((elsewhere / "run" / "summary.json").read_text())
     assert summary["status"] == "ok"
     assert (elsewhere / "run" / "recording.rrd").is_file()
+    assert "small" in listed.stdout and "quadadapt sweep NAME" in listed.stdout
+
+    swept = cli("sweep", "small", "--out", "sweep")
+    assert swept.returncode == 0, swept.stderr
+    assert (elsewhere / "sweep" / "results.csv").read_text().count("\n") == 7  # a header and six flights
+
+    benched = cli("bench", "identify", "--duration", "0.5", "--rounds", "1", "--json", "out/bench.json")
+    assert benched.returncode == 0, benched.stderr
+    report = json.loads((elsewhere / "out" / "bench.json").read_text())
+    assert [r["scenario"] for r in report["results"]] == ["identify"]
+
+    # The README's Python block, against the installed package (its checker from tests/, which
+    # comes after the unpacked wheel on the path).
+    block = ("import sys; sys.path.append(sys.argv[1])\n"
+             "from test_readme import PYTHON_BLOCKS, check, with_checks\n"
+             "assert PYTHON_BLOCKS\n"
+             "for b in PYTHON_BLOCKS:\n"
+             "    exec(compile(with_checks(b), 'README.md', 'exec'), {'check': check})\n"
+             "import quadadapt; assert quadadapt.__file__.startswith(sys.argv[2]), quadadapt.__file__\n")
+    readme = subprocess.run([sys.executable, "-c", block, str(REPO / "tests"), str(site)], cwd=elsewhere, env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert readme.returncode == 0, readme.stderr
