@@ -380,3 +380,87 @@ def test_load_scenario_takes_a_name_or_a_path(tmp_path, monkeypatch):
     assert quadadapt.load_scenario("hover") == quadadapt.load_scenario(REPO / "scenarios" / "hover.yaml")
     with pytest.raises(quadadapt.ScenarioError):
         quadadapt.load_scenario("no-such-scenario")
+
+
+# ---------------------------------------------------------------------------- bench and sweeps by name
+def test_bench_json_into_a_missing_folder_is_written(tmp_path):
+    code, out, err = _cli(["bench", "hover", "--duration", "0.05", "--rounds", "1", "--path", "python",
+                           "--json", str(tmp_path / "new" / "deeper" / "b.json")])
+    assert code == 0, err
+    assert json.loads((tmp_path / "new" / "deeper" / "b.json").read_text())["results"][0]["scenario"] == "hover"
+    assert not list((tmp_path / "new" / "deeper").glob(".*partial*"))  # written through a temporary sibling
+
+
+@pytest.mark.parametrize("target", ["b.txt", "folder", "afile/b.json"])
+def test_bench_json_target_is_refused_before_measuring(target, tmp_path, monkeypatch):
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "afile").write_text("a user's file\n")
+    import quadadapt.campaign.bench as bench
+
+    def never(*args, **kwargs):
+        raise AssertionError("measured before checking --json")
+
+    monkeypatch.setattr(bench, "run_bench", never)
+    code, out, err = _cli(["bench", "hover", "--json", str(tmp_path / target)])
+    assert code == 2 and err.startswith("error: --json ") and err.count("\n") == 1, err
+    assert (tmp_path / "afile").read_text() == "a user's file\n"
+
+
+def test_bench_default_json_is_inside_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _cli(["bench", "hover", "--duration", "0.05", "--rounds", "1", "--path", "python"])
+    assert code == 0, err
+    assert (tmp_path / "runs" / "bench.json").is_file() and not (tmp_path / "bench.json").exists()
+    assert "(default: runs/bench.json)" in " ".join(_subparsers()["bench"].format_help().split())
+    assert out.rstrip().endswith("written: runs/bench.json")
+
+
+def test_bench_compiled_only_falls_back_per_scenario_with_its_reason(tmp_path):
+    from quadadapt.sim import compiled
+
+    try:
+        compiled.load()
+    except compiled.Unavailable as exc:  # no C compiler here: there is no compiled path at all
+        pytest.skip(str(exc))
+    code, out, err = _cli(["bench", "identify", "excitation", "--duration", "0.05", "--rounds", "1", "--path", "compiled",
+                           "--json", str(tmp_path / "b.json")])
+    assert code == 0, err
+    assert "note: excitation: measured on the Python path only: shadow estimators are not compiled yet" in out
+    rows = {r["scenario"]: r["paths"] for r in json.loads((tmp_path / "b.json").read_text())["results"]}
+    assert rows == {"identify": ["compiled"], "excitation": ["python"]}
+
+
+def test_plain_reasons_name_what_the_scenario_has():
+    from quadadapt import load_scenario
+    from quadadapt.campaign.bench import plain_reason
+
+    realistic = load_scenario("identify-realistic")
+    assert plain_reason("unsupported configuration: io", realistic) == \
+        "shadow estimators and realism (sensors) are not compiled yet"
+    assert plain_reason("unsupported configuration: io", load_scenario("gusty")) == "realism (wind) is not compiled yet"
+    assert plain_reason("unsupported configuration: a modified control loop") == "a modified control loop is not compiled yet"
+    assert plain_reason("no C compiler ('cc' not found)") == "no C compiler ('cc' not found)"
+
+
+def test_a_duration_cut_leaves_out_only_the_events_after_it():
+    from quadadapt import load_scenario
+    from quadadapt.campaign.bench import _with_duration
+
+    drop = load_scenario("payload-drop")
+    cut, note = _with_duration(drop, 2.0)
+    assert cut.simulation.duration_s == 2.0 and all(e.t_s < 2.0 for e in cut.events)
+    assert len(cut.events) == sum(e.t_s < 2.0 for e in drop.events) < len(drop.events)
+    assert note == "its events at 15 s are left out of the 2 s flight"
+    assert _with_duration(drop, 20.0)[1] is None and _with_duration(drop, None) == (drop, None)
+
+
+def test_sweep_names_resolve_like_scenario_names(tmp_path, monkeypatch):
+    from quadadapt.assets import find_sweep, shipped_sweeps
+
+    monkeypatch.chdir(tmp_path)
+    assert set(shipped_sweeps()) == {p.stem for p in (REPO / "sweeps").glob("*.yaml")}
+    assert find_sweep("small") == shipped_sweeps()["small"]
+    (tmp_path / "small").write_text("a user's file named small\n")  # a path that exists wins
+    assert find_sweep("small") == Path("small")
+    code, out, err = _cli(["sweep", "no-such-sweep", "--out", str(tmp_path / "sw")])
+    assert code == 2 and err.startswith("error: ") and err.count("\n") == 1, err
