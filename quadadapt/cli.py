@@ -301,7 +301,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     """Each file as the command that takes it would see it: a scenario as ``run`` does, a sweep
     as ``sweep`` does (every flight validated, the batch rules applied), without flying."""
-    from quadadapt.assets import find_scenario
+    from quadadapt.assets import find_scenario, find_sweep
     from quadadapt.campaign.sweep import Sweep
     from quadadapt.config import load_scenario
     from quadadapt.config.sweepfile import is_sweep_file
@@ -309,6 +309,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     worst = EXIT_OK
     for name in args.scenarios:
         path = find_scenario(name)
+        path = path if path.exists() else find_sweep(name)  # a shipped sweep's name (small)
         try:
             if is_sweep_file(path):
                 sweep = Sweep(path)
@@ -446,7 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     scenarios = sub.add_parser("scenarios", help="list the shipped scenarios and sweeps, one line each")
     scenarios.set_defaults(func=_cmd_scenarios)
     validate = sub.add_parser("validate", help="check scenario files without flying them")
-    validate.add_argument("scenarios", nargs="+", metavar="FILE", help="scenario or sweep files, or names of shipped scenarios")
+    validate.add_argument("scenarios", nargs="+", metavar="FILE", help="scenario or sweep files, or names of shipped scenarios or sweeps")
     validate.set_defaults(func=_cmd_validate)
     schema = sub.add_parser("schema", help="print the JSON Schema of scenario files (or of sweep files with --sweep)")
     schema.add_argument("--sweep", action="store_true", help="the schema of sweep files instead")

@@ -464,3 +464,10 @@ def test_sweep_names_resolve_like_scenario_names(tmp_path, monkeypatch):
     assert find_sweep("small") == Path("small")
     code, out, err = _cli(["sweep", "no-such-sweep", "--out", str(tmp_path / "sw")])
     assert code == 2 and err.startswith("error: ") and err.count("\n") == 1, err
+
+
+def test_validate_takes_a_shipped_sweep_by_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _cli(["validate", "small", "identify"])
+    assert code == 0, err
+    assert out.splitlines()[0].endswith("small.yaml (sweep small, 6 flights)") and "(identify)" in out
