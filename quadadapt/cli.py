@@ -410,7 +410,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="closed-loop cost against plain MuJoCo stepping")
     bench.add_argument("scenarios", nargs="*", help="scenario files or names of shipped scenarios (default: every shipped "
                        "scenario); one the compiled path cannot fly is measured on the Python path, with a note saying why")
-    bench.add_argument("--duration", type=positive_float, help="fly each for this many seconds instead of its own duration")
+    bench.add_argument("--duration", type=positive_float, help="fly each for this many seconds instead of its own duration "
+                                                               "(its events after that are left out, with a note)")
     bench.add_argument("--rounds", type=positive_int, default=3,
                        help="interleaved rounds of floor and flights (default 3); medians and spreads are over these")
     bench.add_argument("--path", choices=("both", "python", "compiled"), default="both",
