@@ -17,3 +17,12 @@ class ScenarioError(QuadadaptError):
 
 class OutputError(QuadadaptError):
     """A run folder or other output cannot be written where asked (checked before flying)."""
+
+
+class Interrupted(Exception):
+    """Raised (by a signal handler) to stop a flight early; the flight keeps what it has.
+    Not an input error: ``signal_name`` (SIGTERM, ...) and the command's ``exit_code``."""
+
+    def __init__(self, signal_name: str, exit_code: int) -> None:
+        super().__init__(signal_name)
+        self.signal_name, self.exit_code = signal_name, exit_code

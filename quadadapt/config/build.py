@@ -103,18 +103,12 @@ def _zoo_estimator(section, scenario: Scenario) -> Estimator:
     return est
 
 
-def custom_estimator(section) -> Estimator:
-    """A user's estimator class (``type: custom``) built with its params."""
-    from quadadapt.errors import ScenarioError
-    from quadadapt.estimators.zoo import load_estimator_class
+def custom_estimator(section, index: int | None = None) -> Estimator:
+    """A user's estimator class (``type: custom``) built with its params, behind a guard
+    (estimators/guard.py): its failures are one line naming ``estimators[index]``."""
+    from quadadapt.estimators.zoo import build_user_estimator
 
-    cls = load_estimator_class(section.class_path)
-    try:
-        est = cls(**section.params)
-    except Exception as exc:  # noqa: BLE001 - the user's constructor: one line naming it
-        raise ScenarioError(f"estimators: {section.name}: {section.class_path}(**params) failed: {type(exc).__name__}: {exc}") from None
-    est.name = section.name
-    return est
+    return build_user_estimator(section.class_path, section.params, section.name, index)
 
 
 def estimators(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=FLOAT) -> tuple[Estimator, list[Estimator]]:
@@ -128,7 +122,7 @@ def estimators(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=
         if section.type == "paper":
             est = PaperLaw(paper_params(scenarios, xp, [s.estimators[i] for s in scenarios]), xp, name=section.name)
         elif section.type == "custom":
-            est = custom_estimator(section)
+            est = custom_estimator(section, i)
         else:
             est = _zoo_estimator(section, first)
         est.reset(_per_flight([w1 for w1, _ in plain], xp), _per_flight([w2 for _, w2 in plain], xp))

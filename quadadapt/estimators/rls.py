@@ -39,6 +39,13 @@ from .regression import RegressionEstimator, RegressionPoint, make_regression
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
 
+# Hard bound on tr P per parameter (scaled units, P0 = I): the largest trace bound the schema
+# allows. Forgetting divides P by λ = exp(−span/T) per point; with T far below the span λ
+# underflows to 0 (P/λ = ∞, then NaN, then LinAlgError in eigh), and over a long unexcited flight
+# P/λ^k overflows. Capping the growth keeps P finite whatever T; a well-posed flight never gets
+# near it (bit-identical numbers below it).
+P_TRACE_HARD_PER_PARAMETER = 1e12
+
 
 def recursive_rows(
     theta: np.ndarray,
@@ -157,9 +164,10 @@ class RLSEstimator(RegressionEstimator):
         z = self._instrument(phi_s)
         if z is False:  # the instrument is not available yet
             return
-        lam = 1.0 if self.forgetting_time_s is None else float(np.exp(-point.span_s / self.forgetting_time_s))
+        with np.errstate(under="ignore"):  # exp(−span/T) → 0 for T ≪ span is meant: forget everything
+            lam = 1.0 if self.forgetting_time_s is None else float(np.exp(-point.span_s / self.forgetting_time_s))
         self._last_lambda = lam
-        p_mat = self._p / lam
+        p_mat = self._grow(lam)
         self._cost *= lam
         self._rows *= lam
         self._gram *= lam * lam
@@ -175,6 +183,20 @@ class RLSEstimator(RegressionEstimator):
             p_mat = 0.5 * (p_mat + np.swapaxes(p_mat, 1, 2))  # keep P symmetric against roundoff
         self._p = self._limit(p_mat)
 
+    def _grow(self, lam: float) -> np.ndarray:
+        """P/λ, with tr P capped at the hard bound (see P_TRACE_HARD_PER_PARAMETER)."""
+        if lam == 1.0:
+            return self._p / lam
+        cap = P_TRACE_HARD_PER_PARAMETER * self.layout.n
+        tr = np.trace(self._p, axis1=1, axis2=2)
+        fits = tr <= lam * cap  # tr P/λ ≤ cap, without dividing (λ may be 0)
+        if fits.all():
+            return self._p / lam
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            grown = self._p / lam if lam > 0 else np.zeros_like(self._p)
+            capped = self._p * (cap / np.maximum(tr, 1e-300))[:, None, None]
+        return np.where(fits[:, None, None], grown, capped)
+
     def _account(self, theta_s, phi_s, y, eps, den) -> None:
         """Residual bookkeeping for the interval: RLS's exact cost recursion."""
         self._cost += eps * eps / den
@@ -187,6 +209,11 @@ class RLSEstimator(RegressionEstimator):
             p_mat = p_mat * factor[:, None, None]
         if self.cov_eig_max is not None or self.reset_min_eig is not None:
             sym = 0.5 * (p_mat + np.swapaxes(p_mat, 1, 2))
+            # eigh fails (LinAlgError) on a non-finite row: such a flight's estimate is already
+            # lost (NaN, reported by the guard as a failed estimator); the others go on.
+            finite = np.isfinite(sym).all(axis=(1, 2))
+            if not finite.all():
+                sym = np.where(finite[:, None, None], sym, np.eye(p)[None])
             lam, q = np.linalg.eigh(sym)
             if self.cov_eig_max is not None and np.any(lam > self.cov_eig_max):
                 lam_c = np.minimum(lam, self.cov_eig_max)

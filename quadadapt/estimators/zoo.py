@@ -35,19 +35,25 @@ def make_estimator(type_name: str, **params: Any) -> Estimator:
     return cls(**params)
 
 
-def load_estimator_class(class_path: str) -> type:
+def load_estimator_class(class_path: str, label: str | None = None) -> type:
     """The class named by ``package.module:Class`` (imported) or ``path/to/file.py:Class`` (loaded
     from that file; a relative path is taken from the working directory). It must implement the
-    :class:`~quadadapt.estimators.base.Estimator` interface (reset, update, w1, inertia_kg_m2)."""
+    :class:`~quadadapt.estimators.base.Estimator` interface (reset, update, w1, inertia_kg_m2).
+
+    Whatever the module raises at import (``SystemExit`` and a self-raised ``KeyboardInterrupt``
+    included; a genuine Ctrl-C passes) is a :class:`~quadadapt.estimators.guard.EstimatorError`,
+    one line beginning with ``label`` (default: the class path)."""
     import importlib
     import importlib.util
     import sys
     from pathlib import Path
 
-    from quadadapt.errors import ScenarioError
+    from .guard import EstimatorError, call_user, describe_exception, one_line, watch_sigint
 
+    who = label or f"estimator class {class_path!r}"
     module_name, _, class_name = class_path.rpartition(":")
-    try:
+
+    def load():
         if module_name.endswith(".py"):
             path = Path(module_name).resolve()
             key = f"quadadapt_user_{abs(hash(str(path)))}"
@@ -58,16 +64,46 @@ def load_estimator_class(class_path: str) -> type:
                     raise ImportError(f"no such file {path}")
                 module = importlib.util.module_from_spec(spec)
                 sys.modules[key] = module
-                spec.loader.exec_module(module)
-        else:
-            module = importlib.import_module(module_name)
-    except Exception as exc:  # noqa: BLE001 - whatever the user's module raises, one line
-        raise ScenarioError(f"estimator class {class_path!r}: cannot import {module_name!r}: {type(exc).__name__}: {exc}") from None
-    cls = getattr(module, class_name, None)
-    if not isinstance(cls, type):
-        raise ScenarioError(f"estimator class {class_path!r}: {module_name!r} has no class {class_name!r}")
-    missing = [m for m in ("reset", "update", "w1", "inertia_kg_m2") if not hasattr(cls, m)]
+                try:
+                    spec.loader.exec_module(module)
+                except BaseException:
+                    sys.modules.pop(key, None)  # a failed import leaves nothing half-loaded
+                    raise
+            return module
+        return importlib.import_module(module_name)
+
+    with watch_sigint():
+        module = call_user(load, lambda exc: EstimatorError(
+            f"{who}: cannot import {one_line(module_name, 120)!r}: {describe_exception(exc)}"))
+        cls = call_user(lambda: getattr(module, class_name, None), lambda exc: EstimatorError(
+            f"{who}: reading {class_name!r} from {one_line(module_name, 120)!r} raised {describe_exception(exc)}"))
+        if not isinstance(cls, type):
+            raise EstimatorError(f"{who}: {one_line(module_name, 120)!r} has no class {one_line(class_name, 80)!r}")
+        missing = call_user(lambda: [m for m in ("reset", "update", "w1", "inertia_kg_m2") if not hasattr(cls, m)],
+                            lambda exc: EstimatorError(f"{who}: inspecting the class raised {describe_exception(exc)}"))
     if missing:
-        raise ScenarioError(f"estimator class {class_path!r}: not an estimator (missing {', '.join(missing)}; "
-                            "see quadadapt.estimators.base.Estimator)")
+        raise EstimatorError(f"{who}: not an estimator (missing {', '.join(missing)}; "
+                             "see quadadapt.estimators.base.Estimator)")
     return cls
+
+
+def user_label(index: int | None, name: str, class_path: str) -> str:
+    """How errors name a user's estimator: ``estimators[0] (my_est, mymod:Est)``."""
+    where = "estimators" if index is None else f"estimators[{index}]"
+    return f"{where} ({name}, {class_path})"
+
+
+def build_user_estimator(class_path: str, params: dict[str, Any], name: str, index: int | None = None):
+    """A user's estimator (``type: custom``), imported and constructed behind a guard
+    (:class:`~quadadapt.estimators.guard.Guarded`): any failure of import or constructor is an
+    :class:`~quadadapt.estimators.guard.EstimatorError`, one line naming it."""
+    from .guard import EstimatorError, Guarded, call_user, describe_exception, watch_sigint
+
+    label = user_label(index, name, class_path)
+    cls = load_estimator_class(class_path, label)
+    with watch_sigint():
+        est = call_user(lambda: cls(**params), lambda exc: EstimatorError(
+            f"{label}: the constructor {class_path.rpartition(':')[2]}(**params) raised {describe_exception(exc)}"))
+        call_user(lambda: setattr(est, "name", name), lambda exc: EstimatorError(
+            f"{label}: setting its name raised {describe_exception(exc)}"))
+    return Guarded(est, label, "shadow", None, check_values=True, name=name)

@@ -88,6 +88,8 @@ def estimator_summaries(result: FlightResult, true_diag: np.ndarray) -> dict[str
         for key in ("products_kg_m2", "torque_bias_nm"):
             if e.get(key) is not None:
                 entry[key] = _list(e[key])
+        if e.get("failed") is not None:  # estimators/guard.py: its answers from then on are null
+            entry["failed"] = dict(e["failed"])
         out[name] = entry
     return out
 
@@ -132,8 +134,17 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
     if result.events:  # issue 11: the plant changed during the flight
         warnings.append("the plant changed during the flight (events): the top-level truth is the vehicle at the end; "
                         "the offline fit assumes one plant over the whole log")
+    failed = {name: e["failed"] for name, e in estimators.items() if "failed" in e}
+    for name, f in failed.items():
+        at = f"t = {f['at_s']:.4f} s" if f.get("at_s") is not None else "the end"
+        warnings.append(f"estimator {name} ({estimators[name]['role']}) failed at {at}: {f['reason']}; "
+                        "its estimates are null from then on")
     expectations = evaluate_expectations(scenario, metrics, diverged)
     expectations += _estimator_expectations(scenario, estimators, diverged)
+    # A failed shadow never touches the flight, but its run is not a clean one: it fails the
+    # flight's expectations (status expectations-failed, exit 1), naming it.
+    expectations += [{"name": f"estimators.{name} did not fail", "value": f["reason"], "limit": None, "passed": False}
+                     for name, f in failed.items() if estimators[name]["role"] == "shadow"]
     passed = all(e["passed"] for e in expectations) and not result.interrupted
     status = "interrupted" if result.interrupted else "diverged" if diverged else ("ok" if passed else "expectations-failed")
     return strict_json({

@@ -32,7 +32,8 @@ from quadadapt.scenario import Scenario, to_plain
 from quadadapt.sim import compiled
 from quadadapt.sim.compiled import run as compiled_run
 from quadadapt.sim.flight import FlightResult, estimator_answers
-from quadadapt.sim.loop import ControlLoop
+from quadadapt.estimators.guard import EstimatorFault, fmt, nonfinite_rows, watch_sigint
+from quadadapt.sim.loop import ControlLoop, Fault, guard_estimators
 from quadadapt.sim.monitor import divergence_reason, suspects
 from quadadapt.sim.recorder import BLOCK_SAMPLES, Recorder
 from quadadapt.sim import plant_io
@@ -122,7 +123,9 @@ class BatchFlight:
             self.vehicles.append(Vehicle(v.spec, m, v.nominal, v.rotors, GroundTruth.from_model(m), v.rotor_ids, v.max_thrust_n))
 
         self.law = build.control_law(scenarios, ARRAY)
-        self.estimator, self.shadows = build.estimators(scenarios, [v.truth for v in self.vehicles], ARRAY)
+        with watch_sigint():  # a user's estimator is imported, built and reset here
+            control, shadows = build.estimators(scenarios, [v.truth for v in self.vehicles], ARRAY)
+        self.estimator, self.shadows, control_label = guard_estimators(base, control, shadows, n)
         self._w1_0 = np.array(np.broadcast_arrays(*self.estimator.w1, np.zeros(n))[:3]).T.copy()
         self._w2_0 = np.array(np.broadcast_arrays(*self.estimator.inertia_kg_m2, np.zeros(n))[:3]).T.copy()
         trajectories = [s.trajectory_fn() for s in scenarios]
@@ -143,6 +146,8 @@ class BatchFlight:
                                  columns=columns, scalar=False, extra_columns=extra,
                                  block_samples=min(BLOCK_SAMPLES, self.n_updates // base.controls_per_log + 1))
         self.loop = ControlLoop(self.law, self.estimator, self.shadows, self.recorder)
+        self.loop.control_label = control_label
+        self.faults: list[Fault | None] = [None] * n
         if self.io is not None:
             self.loop.io, self.recorder.extra_source = self.io, self.io.log_values
         self._set_initial_states()
@@ -198,6 +203,10 @@ class BatchFlight:
             start = time.perf_counter()
             out = compiled_run.fly_batch(self, progress)
             return self._results(out["reasons"], out["at"], out["updates"], time.perf_counter() - start)
+        with watch_sigint():  # a KeyboardInterrupt an estimator raises itself is its failure
+            return self._run_python(progress)
+
+    def _run_python(self, progress: Callable[[int], None] | None) -> list[FlightResult]:
         b, n = self.batch, self.n
         base = self.scenarios[0]
         sim = base.simulation
@@ -212,13 +221,22 @@ class BatchFlight:
         at = np.full(n, np.nan)
         updates = np.zeros(n, dtype=int)
         start = time.perf_counter()
-        bad_qacc = mujoco.mjtWarning.mjWARN_BADQACC
+        bad_qacc, bad_ctrl_w = mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL
         ref_end: Reference | None = None
         ref_end_t = math.nan
         ids = np.flatnonzero(active)
         io = self.io
 
+        def on_fault(mask: np.ndarray, fault_of: Callable[[int], Fault]) -> None:
+            # The loop ends these flights at this update, before their commands are written.
+            for i in np.flatnonzero(mask):
+                fault = fault_of(int(i))
+                self.faults[i], reasons[i], at[i], active[i] = fault, fault.reason, fault.t_s, False
+
+        self.loop.on_fault = on_fault
+
         def write_thrust(thrust_n: tuple) -> tuple:
+            ids = np.flatnonzero(active)  # without the flights a fault has just ended
             thrust = np.stack(np.broadcast_arrays(*thrust_n), axis=1)
             if f_max is not None:
                 thrust = np.minimum(np.maximum(thrust, 0.0), f_max)
@@ -242,21 +260,51 @@ class BatchFlight:
                 if io is not None:  # events and wind of this period (set_const keeps the state read above)
                     io.before_period(t, active)
                 self.loop.update(k, t, pos, vel, quat, nu, *cols, np.asarray(ref.yaw_rad), write_thrust, active)
+                ids = np.flatnonzero(active)
+                if len(ids) == 0:
+                    break
                 updates[ids] += 1
                 b.step(ids, nstep=steps)
                 # The single flight's divergence test, vectorized, at the end of the period.
                 t_end = float(clock[ids[0]])
                 ref_end, ref_end_t = self._reference(t_end), t_end
                 root_q, root_v = qpos[:, q0:q0 + 7], qvel[:, v0:v0 + 6]
-                suspect, err, rate, finite = suspects(sim, ref_end.pos_m, root_q, root_v, b.warning[:, bad_qacc, 0] > 0)
-                bad = b.warning[:, bad_qacc, 0] > 0
+                bad, bad_ctrl = b.warning[:, bad_qacc, 0] > 0, b.warning[:, bad_ctrl_w, 0] > 0
+                suspect, err, rate, finite = suspects(sim, ref_end.pos_m, root_q, root_v, bad, bad_ctrl)
                 for i in np.flatnonzero(active & suspect):
-                    reason = divergence_reason(sim, float(err[i]), float(rate[i]), root_q[i, 3:7], bool(finite[i]), bool(bad[i]))
+                    reason = divergence_reason(sim, float(err[i]), float(rate[i]), root_q[i, 3:7], bool(finite[i]), bool(bad[i]),
+                                               bool(bad_ctrl[i]))
                     if reason is not None:
                         reasons[i], at[i], active[i] = reason, t_end, False
                 if progress is not None and k % 100 == 0:
                     progress(k)
         return self._results(reasons, at, updates, time.perf_counter() - start)
+
+    def _final_estimates(self, reasons: list[str | None], at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The control role's final (Ŵ1, Ŵ2) per flight (n, 3) each; a flight still counted as
+        flown whose estimates are not finite (or whose estimator fails to answer) ends diverged
+        here, at its end (a NaN is never a result)."""
+        n = self.n
+        clock = self.batch.bind("time")
+        try:
+            w1, w2 = self.estimator.w1, self.estimator.inertia_kg_m2
+        except EstimatorFault as exc:
+            for i in range(n):
+                if reasons[i] is None:
+                    t = float(clock[i])
+                    self.faults[i] = Fault(f"control-role estimator {exc}", t, self.estimator.name, exc.method)
+                    reasons[i], at[i] = self.faults[i].reason, t
+            return np.full((n, 3), np.nan), np.full((n, 3), np.nan)
+        w1_f = np.array(np.broadcast_arrays(*w1, np.zeros(n))[:3]).T
+        w2_f = np.array(np.broadcast_arrays(*w2, np.zeros(n))[:3]).T
+        for i in np.flatnonzero(nonfinite_rows((*w1, *w2), n)):
+            if reasons[i] is None:
+                t = float(clock[i])
+                self.faults[i] = Fault(f"non-finite estimate: control-role {self.loop.control_label} gave w1 = "
+                                       f"{fmt(w1, i)}, inertia_kg_m2 = {fmt(w2, i)} at the end of the flight, t = {t:.4f} s",
+                                       t, self.estimator.name, "w1/inertia_kg_m2")
+                reasons[i], at[i] = self.faults[i].reason, t
+        return w1_f, w2_f
 
     def optional_stages(self) -> dict[str, object]:
         """The batch's optional stages by name (None: absent); see Flight.optional_stages."""
@@ -268,8 +316,7 @@ class BatchFlight:
         steps = self.scenarios[0].steps_per_control
         clock, qpos = b.bind("time"), b.bind("qpos")
         results = []
-        w1_f = np.array(np.broadcast_arrays(*self.estimator.w1, np.zeros(n))[:3]).T
-        w2_f = np.array(np.broadcast_arrays(*self.estimator.inertia_kg_m2, np.zeros(n))[:3]).T
+        w1_f, w2_f = self._final_estimates(reasons, at)
         for i, s in enumerate(self.scenarios):
             if io is not None and io.applied[i]:  # the truth at the end, read back from the edited model
                 self.vehicles[i].truth = io.plant.truth(i)
@@ -283,7 +330,7 @@ class BatchFlight:
                 w1_final=w1_f[i].copy(), w2_final_kg_m2=w2_f[i].copy(),
                 diverged_reason=reasons[i], diverged_at_s=None if math.isnan(at[i]) else float(at[i]),
                 stats=self.recorder.stats(i, final_error),
-                estimators=estimator_answers(self.estimator, self.shadows, i),
+                estimators=estimator_answers(self.estimator, self.shadows, i, self.faults[i]),
                 events=[] if io is None else io.applied[i],
             ))
         return results

@@ -25,12 +25,14 @@ import numpy as np
 
 from quadadapt.config import build
 from quadadapt.control.xp import FLOAT
+from quadadapt.errors import Interrupted  # noqa: F401  (public here: raised by signal handlers)
 from quadadapt.estimators.base import as_rows
 from quadadapt.plant.vehicle import Vehicle
 from quadadapt.scenario import Scenario
 from quadadapt.sim import compiled
 from quadadapt.sim.compiled import run as compiled_run
-from quadadapt.sim.loop import ControlLoop
+from quadadapt.estimators.guard import EstimatorFault, Guarded, finite_components, fmt, watch_sigint
+from quadadapt.sim.loop import ControlLoop, Fault, guard_estimators
 from quadadapt.sim.monitor import divergence_reason
 from quadadapt.sim import plant_io
 from quadadapt.sim.recorder import LOG_COLUMNS, Recorder, shadow_column  # noqa: F401  (LOG_COLUMNS: public)
@@ -74,8 +76,19 @@ class FlightResult:
     events: list = field(default_factory=list)  # applied events, with the truth after each
 
 
-def estimator_answers(control, shadows, j: int = 0) -> dict[str, dict]:
-    """The final answers of every estimator of flight ``j`` (see FlightResult.estimators)."""
+def _final(answer, j: int = 0, n: int | None = None) -> np.ndarray:
+    """An estimator's final (3,) answer for flight j; NaN where it cannot give one."""
+    try:
+        rows = as_rows(answer())
+    except EstimatorFault:
+        return np.full(3, np.nan)
+    return rows[j if rows.shape[0] > 1 else 0].copy()
+
+
+def estimator_answers(control, shadows, j: int = 0, fault=None) -> dict[str, dict]:
+    """The final answers of every estimator of flight ``j`` (see FlightResult.estimators). A
+    failed estimator's entry has ``failed``: method, at_s, reason (estimators/guard.py); its
+    answers are NaN. ``fault``: the flight's :class:`~quadadapt.sim.loop.Fault`, if it ended on one."""
     def row(values) -> np.ndarray:
         rows = as_rows(values)  # one row when every flight of a batch holds the same value
         return rows[j if rows.shape[0] > 1 else 0].copy()
@@ -83,21 +96,24 @@ def estimator_answers(control, shadows, j: int = 0) -> dict[str, dict]:
     out = {}
     for est, role in [(control, "control"), *((s, "shadow") for s in shadows)]:
         entry = {"role": role, "log_column": "w2_hat_kg_m2" if role == "control" else shadow_column(est.name),
-                 "inertia_kg_m2": row(est.inertia_kg_m2)}
-        for key, method in (("ci95_kg_m2", est.ci95_kg_m2), ("products_kg_m2", est.products_kg_m2),
-                            ("torque_bias_nm", est.torque_bias_nm)):
-            value = method()
+                 "inertia_kg_m2": _final(lambda: est.inertia_kg_m2, j)}
+        for key in ("ci95_kg_m2", "products_kg_m2", "torque_bias_nm"):
+            try:
+                value = getattr(est, key)()
+            except EstimatorFault:
+                value = None
             entry[key] = None if value is None else row(value)
+        failure = est.failure(j) if isinstance(est, Guarded) else None
+        if role == "control" and fault is not None and fault.estimator == est.name:
+            failure = {"method": fault.method, "at_s": fault.t_s, "reason": fault.reason}
+        if failure is not None:
+            entry["failed"] = dict(failure)
+            entry["inertia_kg_m2"] = np.full(3, np.nan)
+            for key in ("ci95_kg_m2", "products_kg_m2", "torque_bias_nm"):
+                if entry[key] is not None:
+                    entry[key] = np.full(3, np.nan)
         out[est.name] = entry
     return out
-
-
-class Interrupted(Exception):
-    """Raised (by a signal handler) to stop a flight early; the flight keeps what it has."""
-
-    def __init__(self, signal_name: str, exit_code: int) -> None:
-        super().__init__(signal_name)
-        self.signal_name, self.exit_code = signal_name, exit_code
 
 
 class Flight:
@@ -118,7 +134,9 @@ class Flight:
         self.n_updates = int(round(scenario.simulation.duration_s / self.dt_s))
         truth = self.vehicle.truth
         self.law = build.control_law([scenario], FLOAT)
-        self.estimator, self.shadows = build.estimators([scenario], [truth], FLOAT)
+        with watch_sigint():  # a user's estimator is imported, built and reset here
+            control, shadows = build.estimators([scenario], [truth], FLOAT)
+        self.estimator, self.shadows, control_label = guard_estimators(scenario, control, shadows, None)
         self._w1_0, self._w2_0 = np.array(self.estimator.w1), np.array(self.estimator.inertia_kg_m2)
         # Realism (sensors, actuation delay, wind, events): only when the scenario asks for it.
         self.io = plant_io.PlantIO([scenario], plant_io.SinglePlant(self.vehicle, self.data), [truth], scalar=True) \
@@ -127,6 +145,8 @@ class Flight:
                             self.shadows, extra_columns=None if self.io is None else self.io.log_columns())
         self.recorder = recorder
         self.loop = ControlLoop(self.law, self.estimator, self.shadows, recorder)
+        self.loop.control_label = control_label
+        self.fault: Fault | None = None
         if self.io is not None:
             self.loop.io, recorder.extra_source = self.io, self.io.log_values
         self._ref_t, self._ref = math.nan, None
@@ -137,6 +157,7 @@ class Flight:
         self._q0, self._v0 = v.qpos_adr, v.qvel_adr
         self._rotor_ids, self._rotor_act = v.rotor_ids, v.rotor_act_adr
         self._bad_qacc = self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC]  # a view: cheap to read
+        self._bad_ctrl = self.data.warning[mujoco.mjtWarning.mjWARN_BADCTRL]
         # Hot-path views (reads and writes of single elements without numpy dispatch).
         d = self.data
         self._qpos_mv, self._qvel_mv, self._ctrl_mv = memoryview(d.qpos), memoryview(d.qvel), memoryview(d.ctrl)
@@ -233,7 +254,7 @@ class Flight:
         x, y = qpos[4], qpos[5]
         lim = self._limits
         return not (ex * ex + ey * ey + ez * ez <= lim[0] and p * p + q * q + r * r <= lim[1]
-                    and 1.0 - 2.0 * (x * x + y * y) >= lim[2] and self._bad_qacc.number == 0
+                    and 1.0 - 2.0 * (x * x + y * y) >= lim[2] and self._bad_qacc.number == 0 and self._bad_ctrl.number == 0
                     and math.isfinite(sum(qpos) + sum(qvel)))
 
     # ------------------------------------------------------------------ the loop
@@ -250,6 +271,7 @@ class Flight:
             qpos[3:7],
             math.isfinite(sum(qpos) + sum(qvel)),
             self._bad_qacc.number > 0,
+            self._bad_ctrl.number > 0,
         )
 
     # ------------------------------------------------------------------ compiled path hook
@@ -274,15 +296,35 @@ class Flight:
         start = time.perf_counter()
         reason, at, interrupted = None, None, None
         try:
-            if self.path == "compiled":  # same numbers as the loop below (tested to 1e-12)
-                reason, at = compiled_run.fly_single(self, progress)
-            else:
-                reason, at = self._fly_python(progress)
+            with watch_sigint():  # a KeyboardInterrupt an estimator raises itself is its failure
+                if self.path == "compiled":  # same numbers as the loop below (tested to 1e-12)
+                    reason, at = compiled_run.fly_single(self, progress)
+                else:
+                    reason, at = self._fly_python(progress)
+        except Fault as fault:  # raised in the control callback, before the period's step
+            self.fault, reason, at = fault, fault.reason, fault.t_s
         except KeyboardInterrupt:
             interrupted = "SIGINT"
         except Interrupted as exc:
             interrupted = exc.signal_name
+        if reason is None and interrupted is None:
+            reason, at = self._final_check()
         return self._result(reason, at, time.perf_counter() - start, interrupted)
+
+    def _final_check(self) -> tuple[str | None, float | None]:
+        """The control role's estimates after its last update (a NaN there is never a result)."""
+        t = float(self.data.time)
+        try:
+            both = (*self.estimator.w1, *self.estimator.inertia_kg_m2)
+        except EstimatorFault as exc:
+            self.fault = Fault(f"control-role estimator {exc}", t, self.estimator.name, exc.method)
+            return self.fault.reason, t
+        if finite_components(both):
+            return None, None
+        self.fault = Fault(f"non-finite estimate: control-role {self.loop.control_label} gave w1 = {fmt(both[:3])}, "
+                           f"inertia_kg_m2 = {fmt(both[3:])} at the end of the flight, t = {t:.4f} s", t,
+                           self.estimator.name, "w1/inertia_kg_m2")
+        return self.fault.reason, t
 
     def _fly_python(self, progress: Callable[[float], None] | None) -> tuple[str | None, float | None]:
         model, data, io = self.model, self.data, self.io
@@ -321,13 +363,13 @@ class Flight:
             control_updates=self._update_index,
             w1_initial=self._w1_0,
             w2_initial_kg_m2=self._w2_0,
-            w1_final=np.array(self.estimator.w1),
-            w2_final_kg_m2=np.array(self.estimator.inertia_kg_m2),
+            w1_final=_final(lambda: self.estimator.w1),
+            w2_final_kg_m2=_final(lambda: self.estimator.inertia_kg_m2),
             diverged_reason=reason,
             diverged_at_s=at,
             stats=self.recorder.stats(0, final_error),
             interrupted=interrupted,
-            estimators=estimator_answers(self.estimator, self.shadows),
+            estimators=estimator_answers(self.estimator, self.shadows, 0, self.fault),
             events=[] if io is None else io.applied[0],
         )
 

@@ -8,9 +8,13 @@ import numpy as np
 
 
 def divergence_reason(sim, position_error_m: float, body_rate_rad_s: float, quat_wxyz, finite: bool,
-                      bad_qacc: bool) -> str | None:
+                      bad_qacc: bool, bad_ctrl: bool = False) -> str | None:
     """Why a flight counts as diverged at this instant, or None (``sim`` is the scenario's
-    simulation section)."""
+    simulation section). ``bad_ctrl``: MuJoCo met a non-finite (or huge) rotor command and used 0
+    instead; the control loop stops such a command before it is written, so this is the net under
+    every other path (the compiled controller)."""
+    if bad_ctrl:
+        return "a rotor command was not finite (MuJoCo reported mjWARN_BADCTRL)"
     if bad_qacc:
         return "MuJoCo reported bad accelerations (mjWARN_BADQACC)"
     if not finite:
@@ -26,7 +30,8 @@ def divergence_reason(sim, position_error_m: float, body_rate_rad_s: float, quat
     return None
 
 
-def suspects(sim, ref_pos: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, bad_qacc: np.ndarray) -> tuple[np.ndarray, ...]:
+def suspects(sim, ref_pos: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, bad_qacc: np.ndarray,
+             bad_ctrl: np.ndarray | bool = False) -> tuple[np.ndarray, ...]:
     """The batch's cheap vectorized pre-check: (suspect mask, position error, rate, finite).
     Every suspect is then judged by :func:`divergence_reason`, the single flight's test."""
     d = ref_pos - qpos[:, 0:3]
@@ -35,6 +40,6 @@ def suspects(sim, ref_pos: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, bad_q
     x, y = qpos[:, 4], qpos[:, 5]
     cos_tilt = 1.0 - 2.0 * (x * x + y * y)
     finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
-    suspect = (~finite | bad_qacc | ~(err <= sim.max_position_error_m) | ~(rate <= sim.max_body_rate_rad_s)
+    suspect = (~finite | bad_qacc | bad_ctrl | ~(err <= sim.max_position_error_m) | ~(rate <= sim.max_body_rate_rad_s)
                | ~(cos_tilt >= math.cos(math.radians(sim.max_tilt_deg)) - 1e-12))
     return suspect, err, rate, finite

@@ -99,6 +99,7 @@ static double max_scale(const double base[4], const double delta[4], double f_mi
 static int suspect(const qa_flight *f, const mjData *d, const double *ref) {
   const double *q = d->qpos + f->q0, *v = d->qvel + f->v0;
   if (d->warning[mjWARN_BADQACC].number > 0) return 1;
+  if (d->warning[mjWARN_BADCTRL].number > 0) return 1;  /* a non-finite rotor command */
   for (int i = 0; i < 7; i++) if (!isfinite(q[i]) || fabs(q[i]) > 1e300) return 1;
   for (int i = 0; i < 6; i++) if (!isfinite(v[i]) || fabs(v[i]) > 1e300) return 1;
   double ex = ref[1] - q[0], ey = ref[2] - q[1], ez = ref[3] - q[2];

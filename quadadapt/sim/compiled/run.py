@@ -235,6 +235,7 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
     clock, qpos, qvel = b.bind("time"), b.bind("qpos"), b.bind("qvel")
     q0, v0 = v.qpos_adr, v.qvel_adr
     bad_qacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
+    bad_ctrl_w = int(mujoco.mjtWarning.mjWARN_BADCTRL)
     active = np.ones(n, dtype=bool)
     reasons: list[str | None] = [None] * n
     at = np.full(n, np.nan)
@@ -249,8 +250,10 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
         ref_end = unique[bf._traj_index[i]](t_end).pos_m[None]
         root_q, root_v = qpos[i:i + 1, q0:q0 + 7], qvel[i:i + 1, v0:v0 + 6]
         bad = b.warning[i:i + 1, bad_qacc, 0] > 0
-        _, err, rate, finite = suspects(sim, ref_end, root_q, root_v, bad)
-        return divergence_reason(sim, float(err[0]), float(rate[0]), root_q[0, 3:7], bool(finite[0]), bool(bad[0]))
+        bad_ctrl = b.warning[i:i + 1, bad_ctrl_w, 0] > 0
+        _, err, rate, finite = suspects(sim, ref_end, root_q, root_v, bad, bad_ctrl)
+        return divergence_reason(sim, float(err[0]), float(rate[0]), root_q[0, 3:7], bool(finite[0]), bool(bad[0]),
+                                 bool(bad_ctrl[0]))
 
     lib.qa_install(ctypes.addressof(flights), n, 1)
     mujoco.set_mjcb_control(pointer)
