@@ -6,7 +6,7 @@ The rule (documented in the README, tested in tests/test_isolation.py):
 
 - **Before flying** (import of a user's module, its constructor, ``reset``, and a first probe of
   ``w1``, ``inertia_kg_m2`` and the optional answers right after ``reset``): a failure is an
-  :class:`EstimatorError` (a :class:`~quadadapt.errors.QuadadaptError`: ``error: …``, exit 2, no
+  :class:`EstimatorError` (a :class:`~quadadapt.errors.ScenarioError`: ``error: …``, exit 2, no
   run folder).
 - **Mid-flight, the control role**: an exception or a bad value (wrong shape, not numbers, not
   finite) ends the flight as *diverged*, its reason naming the estimator, the method and the
@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 
-from quadadapt.errors import Interrupted, QuadadaptError
+from quadadapt.errors import Interrupted, ScenarioError
 
 MESSAGE_MAX = 240  # characters of a user's exception text kept in one line
 
@@ -60,7 +60,7 @@ def describe_exception(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-class EstimatorError(QuadadaptError):
+class EstimatorError(ScenarioError):
     """An estimator failed before the flight started (import, constructor, reset, first probe)."""
 
 
@@ -298,16 +298,32 @@ class Guarded:
             self.role = role
 
     def update(self, sig: Any, dt_s: float) -> None:
+        # The hot path (every control period, every estimator): one try, no extra calls.
         self.t_s = sig.t_s
         if self.dead:
             return
+        before = _sigint["count"]
         try:
-            self._call("update()", lambda: self.inner.update(sig, dt_s))
-        except _Raised as bad:
-            self._fault(bad.method, bad.detail)
+            self.inner.update(sig, dt_s)
+        except BaseException as exc:  # noqa: BLE001 - an estimator's failure, reported in one line
+            if genuine(exc, before):
+                raise
+            self._fault("update()", f"raised {describe_exception(exc)}")
             return
-        if self.role == "shadow":  # found at the update that made it so
+        if self.role != "shadow":
+            return
+        if self.check_values:  # a user's class: the full check
             self.inertia_kg_m2  # noqa: B018 - the check is the point
+            return
+        try:  # a built-in shadow: found non-finite at the update that made it so
+            value = self.inner.inertia_kg_m2
+        except BaseException as exc:  # noqa: BLE001
+            if genuine(exc, before):
+                raise
+            self._fault("inertia_kg_m2", f"raised {describe_exception(exc)}")
+            return
+        if not finite_components(value) or (self.n is not None and any(self.failures)):
+            self._mask_failed("inertia_kg_m2", value)
 
     @property
     def w1(self) -> Any:

@@ -126,8 +126,8 @@ class BatchFlight:
         with watch_sigint():  # a user's estimator is imported, built and reset here
             control, shadows = build.estimators(scenarios, [v.truth for v in self.vehicles], ARRAY)
         self.estimator, self.shadows, control_label = guard_estimators(base, control, shadows, n)
-        self._w1_0 = np.array(np.broadcast_arrays(*self.estimator.w1, np.zeros(n))[:3]).T.copy()
-        self._w2_0 = np.array(np.broadcast_arrays(*self.estimator.inertia_kg_m2, np.zeros(n))[:3]).T.copy()
+        with watch_sigint():  # a failure here shows again at the first update, which ends the flights
+            self._w1_0, self._w2_0 = self._rows(lambda: self.estimator.w1), self._rows(lambda: self.estimator.inertia_kg_m2)
         trajectories = [s.trajectory_fn() for s in scenarios]
         self._unique = list(dict.fromkeys(trajectories))
         self._traj_index = np.array([self._unique.index(t) for t in trajectories])
@@ -178,6 +178,14 @@ class BatchFlight:
                 return tuple(a[:, i].copy() for i in range(a.shape[1]))
 
             self.io.reset(cols(poss), cols(vels), cols(quats), cols(nus), (thrusts.copy(),) * 4)
+
+    def _rows(self, answer) -> np.ndarray:
+        """An estimator's answer as (n, 3) rows; NaN where it cannot give one."""
+        try:
+            values = answer()
+        except EstimatorFault:
+            return np.full((self.n, 3), np.nan)
+        return np.array(np.broadcast_arrays(*values, np.zeros(self.n))[:3]).T.copy()
 
     def _reference(self, t: float) -> Reference:
         samples = [traj(t) for traj in self._unique]
@@ -286,8 +294,11 @@ class BatchFlight:
         here, at its end (a NaN is never a result)."""
         n = self.n
         clock = self.batch.bind("time")
+        est = self.estimator
         try:
-            w1, w2 = self.estimator.w1, self.estimator.inertia_kg_m2
+            w1, w2 = est.w1, est.inertia_kg_m2
+            for key in ("ci95_kg_m2", "products_kg_m2", "torque_bias_nm"):  # what the summaries will read
+                getattr(est, key)()
         except EstimatorFault as exc:
             for i in range(n):
                 if reasons[i] is None:

@@ -137,7 +137,8 @@ class Flight:
         with watch_sigint():  # a user's estimator is imported, built and reset here
             control, shadows = build.estimators([scenario], [truth], FLOAT)
         self.estimator, self.shadows, control_label = guard_estimators(scenario, control, shadows, None)
-        self._w1_0, self._w2_0 = np.array(self.estimator.w1), np.array(self.estimator.inertia_kg_m2)
+        with watch_sigint():  # a failure here shows again at the first update, which ends the flight
+            self._w1_0, self._w2_0 = _final(lambda: self.estimator.w1), _final(lambda: self.estimator.inertia_kg_m2)
         # Realism (sensors, actuation delay, wind, events): only when the scenario asks for it.
         self.io = plant_io.PlantIO([scenario], plant_io.SinglePlant(self.vehicle, self.data), [truth], scalar=True) \
             if plant_io.wants_plant_io([scenario]) else None
@@ -295,27 +296,30 @@ class Flight:
         self.path = self.choose_path()
         start = time.perf_counter()
         reason, at, interrupted = None, None, None
-        try:
-            with watch_sigint():  # a KeyboardInterrupt an estimator raises itself is its failure
+        with watch_sigint():  # a KeyboardInterrupt an estimator raises itself is its failure
+            try:
                 if self.path == "compiled":  # same numbers as the loop below (tested to 1e-12)
                     reason, at = compiled_run.fly_single(self, progress)
                 else:
                     reason, at = self._fly_python(progress)
-        except Fault as fault:  # raised in the control callback, before the period's step
-            self.fault, reason, at = fault, fault.reason, fault.t_s
-        except KeyboardInterrupt:
-            interrupted = "SIGINT"
-        except Interrupted as exc:
-            interrupted = exc.signal_name
-        if reason is None and interrupted is None:
-            reason, at = self._final_check()
-        return self._result(reason, at, time.perf_counter() - start, interrupted)
+            except Fault as fault:  # raised in the control callback, before the period's step
+                self.fault, reason, at = fault, fault.reason, fault.t_s
+            except KeyboardInterrupt:
+                interrupted = "SIGINT"
+            except Interrupted as exc:
+                interrupted = exc.signal_name
+            if reason is None and interrupted is None:
+                reason, at = self._final_check()
+            return self._result(reason, at, time.perf_counter() - start, interrupted)
 
     def _final_check(self) -> tuple[str | None, float | None]:
         """The control role's estimates after its last update (a NaN there is never a result)."""
         t = float(self.data.time)
+        est = self.estimator
         try:
-            both = (*self.estimator.w1, *self.estimator.inertia_kg_m2)
+            both = (*est.w1, *est.inertia_kg_m2)
+            for key in ("ci95_kg_m2", "products_kg_m2", "torque_bias_nm"):  # what the summary will read
+                getattr(est, key)()
         except EstimatorFault as exc:
             self.fault = Fault(f"control-role estimator {exc}", t, self.estimator.name, exc.method)
             return self.fault.reason, t
