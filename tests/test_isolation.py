@@ -461,3 +461,65 @@ def test_extreme_zoo_gains_end_as_a_result_or_a_one_line_failure(entry, role):
         assert (r.diverged_reason is not None) == (role == "control")
     elif r.diverged_reason is None:
         assert np.isfinite(e["inertia_kg_m2"]).all()
+
+
+# ---------------------------------------------------------------------------- the benchmark (batches)
+def _tiny_suite(tmp_path: Path, entry: dict) -> Path:
+    from test_benchmark import TINY
+
+    raw = yaml.safe_load(TINY)
+    raw["base"]["simulation"]["duration_s"] = 0.2
+    raw["seeds"] = {"count": 2}
+    raw["estimators"] = [entry]
+    path = tmp_path / "suite.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    return path
+
+
+def test_a_shadow_failing_mid_flight_in_the_benchmark_is_named_and_the_scoreboard_is_written(tmp_path, user_module):
+    suite = _tiny_suite(tmp_path, bad("update", "raise", at=0.1))
+    code, _, err = cli("benchmark", str(suite), "--out", str(tmp_path / "b"))
+    assert "Traceback" not in err and code in (0, 1), err
+    board = json.loads((tmp_path / "b" / "scoreboard.json").read_text())
+    for case in board["cases"].values():  # no number for an estimator that failed in every flight
+        assert case["estimators"]["mine"]["final_error_pct"]["median"] == [None, None, None]
+    summaries = [p for p in (tmp_path / "b").rglob("summary.json") if "fixed-true" not in str(p)]  # baselines: no shadows
+    assert len(summaries) == 4
+    for path in summaries:
+        s = json.loads(path.read_text())
+        assert s["status"] == "expectations-failed"
+        assert s["estimators"]["mine"]["failed"]["method"] == "update()"
+        assert s["estimators"]["mine"]["failed"]["at_s"] == pytest.approx(0.1, abs=1e-9)
+        assert s["diverged_reason"] is None  # the paper's law flew on
+
+
+def test_a_user_constructor_failing_in_the_benchmark_is_one_line_exit_2(tmp_path, user_module):
+    suite = _tiny_suite(tmp_path, bad("init", "raise"))
+    code, _, err = cli("benchmark", str(suite), "--out", str(tmp_path / "b"))
+    assert code == 2
+    assert "estimators[0] (mine, iso_user:Bad)" in one_error_line(err) and "constructor" in err
+
+
+def test_the_compiled_path_never_calls_a_nan_flight_ok():
+    """The compiled controller transcribes the paper's law; its net is MuJoCo's BADCTRL: a NaN
+    estimate makes a NaN command, flagged at the end of that period (the Python loop stops it
+    before the command, at the start of the period)."""
+    from quadadapt.sim import compiled
+    from quadadapt.sim.batch import BatchFlight
+    from quadadapt.sim.flight import Flight
+
+    try:
+        compiled.load()
+    except compiled.Unavailable as exc:
+        pytest.skip(f"no compiled path here: {exc}")
+    scenario = parse_scenario(scenario_dict(), source="t")
+    for path in ("compiled", "python"):
+        flight = Flight(scenario, path=path)
+        flight.estimator._w2 = (np.nan, 0.01, 0.02)
+        r = flight.run()
+        assert flight.path == path and r.diverged_reason is not None
+        assert r.diverged_at_s <= 0.0011 and ("BADCTRL" in r.diverged_reason or "non-finite" in r.diverged_reason)
+        bf = BatchFlight([scenario, scenario], path=path)
+        bf.estimator._w2 = (np.array([np.nan, 0.01]), 0.01, 0.02)
+        res = bf.run()
+        assert bf.path == path and res[0].diverged_reason is not None and res[1].diverged_reason is None
