@@ -42,10 +42,18 @@ BASE = {
 # A user's estimator whose misbehaviour is chosen by its parameters: in ``method`` (init, reset,
 # update, w1, inertia_kg_m2, ci95_kg_m2, adapting), from simulated time ``at`` on, ``how``:
 # raise (an exception, multi-line), exit (SystemExit), kbi (KeyboardInterrupt), nan, inf,
-# shape (2 components), string, none, ragged.
+# shape (2 components), string, none, ragged, evil (an object whose conversion calls sys.exit).
 USER = '''
 import math
 from quadadapt.estimators.base import Estimator
+
+
+class _Evil:
+    def __len__(self):
+        return 3
+
+    def __array__(self, *args, **kwargs):
+        raise SystemExit(4)
 
 
 class Bad(Estimator):
@@ -68,7 +76,7 @@ class Bad(Estimator):
         if h in ("raise", "exit", "kbi"):
             self._fail()
         return {"nan": (math.nan,) * 3, "inf": (math.inf, 1.0, 1.0), "shape": good[:2], "string": "abc",
-                "none": None, "ragged": ((1.0, 2.0), 3.0, 4.0)}[h]
+                "none": None, "ragged": ((1.0, 2.0), 3.0, 4.0), "evil": _Evil()}[h]
 
     def reset(self, w1_0, inertia_0_kg_m2):
         self._w1, self._i = tuple(w1_0), tuple(inertia_0_kg_m2)
@@ -288,7 +296,7 @@ def test_a_shadow_nan_in_one_flight_of_a_batch_fails_it_there_only():
 # ---------------------------------------------------------------------------- a user's estimator
 PRE_FLIGHT = [("init", "raise"), ("init", "exit"), ("init", "kbi"), ("reset", "raise"), ("reset", "exit"),
               ("w1", "shape"), ("inertia_kg_m2", "string"), ("inertia_kg_m2", "none"), ("inertia_kg_m2", "nan"),
-              ("w1", "ragged"), ("ci95_kg_m2", "shape"), ("inertia_kg_m2", "kbi")]
+              ("w1", "ragged"), ("ci95_kg_m2", "shape"), ("inertia_kg_m2", "kbi"), ("inertia_kg_m2", "evil")]
 
 
 @pytest.mark.parametrize("method,how", PRE_FLIGHT)
@@ -377,7 +385,7 @@ class SelfSignal(Bad):
 
 # ---------------------------------------------------------------------------- property-based
 METHODS = ["update", "w1", "inertia_kg_m2", "ci95_kg_m2", "adapting", "reset", "init"]
-HOWS = ["raise", "exit", "kbi", "nan", "inf", "shape", "string", "none", "ragged"]
+HOWS = ["raise", "exit", "kbi", "nan", "inf", "shape", "string", "none", "ragged", "evil"]
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -412,6 +420,31 @@ def test_misbehaving_estimators_never_give_a_traceback_or_an_ok_nan(tmp_path_fac
     else:
         assert s["status"] == "expectations-failed" and s["diverged_reason"] is None
     assert entry["failed"]["at_s"] is not None and "\n" not in entry["failed"]["reason"]
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(method=st.sampled_from(["update", "w1", "inertia_kg_m2", "ci95_kg_m2", "adapting"]),
+       how=st.sampled_from(HOWS), at=st.sampled_from([0.03, 0.1]), control=st.booleans())
+def test_a_batch_fails_a_misbehaving_estimator_as_each_flight_alone_does(user_module, method, how, at, control):
+    from quadadapt.sim.batch import BatchFlight
+    from quadadapt.sim.flight import Flight
+
+    raws = [scenario_dict([bad(method, how, at)], control="mine" if control else None, duration_s=0.15) for _ in range(2)]
+    raws[1]["seed"] = 1
+    scenarios = [parse_scenario(r, source=f"s{i}") for i, r in enumerate(raws)]
+    batch = BatchFlight(scenarios, path="python").run()
+    for s, b in zip(scenarios, batch):
+        alone = Flight(s, path="python").run()
+        # the same failure at the same time (a batch's shapes, hence some messages, differ: (3, N))
+        assert (b.diverged_reason is None, b.diverged_at_s) == (alone.diverged_reason is None, alone.diverged_at_s)
+        fb, fa = b.estimators["mine"].get("failed"), alone.estimators["mine"].get("failed")
+        assert (fb is None) == (fa is None)
+        if fa is not None:
+            assert (fb["method"], fb["at_s"]) == (fa["method"], fa["at_s"])
+            assert fb["reason"].split(" returned")[0] == fa["reason"].split(" returned")[0]
+        assert b.control_updates == alone.control_updates
+        if b.diverged_reason is None and "failed" not in b.estimators["mine"]:
+            assert np.isfinite(b.w2_final_kg_m2).all() and np.isfinite(b.estimators["mine"]["inertia_kg_m2"]).all()
 
 
 # ---------------------------------------------------------------------------- numerics of the zoo

@@ -70,8 +70,7 @@ class EstimatorFault(Exception):
 
     def __init__(self, label: str, method: str, detail: str, t_s: float | None) -> None:
         self.label, self.method, self.detail, self.t_s = label, method, detail, t_s
-        when = "" if t_s is None else f" at t = {t_s:.4f} s"
-        super().__init__(f"{label}: {method} {detail}{when}")
+        super().__init__(f"{label}: {method} {detail}")
 
 
 # ---------------------------------------------------------------------------- Ctrl-C
@@ -144,27 +143,31 @@ def _kind(value: Any) -> str:
     return f"a {type(value).__name__}"
 
 
+class BadValue(ValueError):
+    """An estimator's answer is not what the interface asks for (the message says why)."""
+
+
 def components(value: Any, n: int | None) -> tuple:
     """An estimator's answer as three components: floats for one flight (``n`` None), floats or
-    (n,) arrays for a batch of n. Raises ValueError with what is wrong (one line)."""
+    (n,) arrays for a batch of n. Raises :class:`BadValue` with what is wrong (one line)."""
     if value is None or isinstance(value, (str, bytes, dict)):
-        raise ValueError(f"returned {_kind(value)}, expected 3 numbers")
+        raise BadValue(f"returned {_kind(value)}, expected 3 numbers")
     try:
         arr = np.asarray(value)
     except Exception:  # noqa: BLE001 - a ragged or exotic value
-        raise ValueError(f"returned {_kind(value)} that is not an array of numbers, expected 3 numbers") from None
+        raise BadValue(f"returned {_kind(value)} that is not an array of numbers, expected 3 numbers") from None
     if arr.dtype.kind not in "biuf":
-        raise ValueError(f"returned {_kind(value)} of {arr.dtype.kind!r} values (dtype {arr.dtype}), expected 3 numbers")
+        raise BadValue(f"returned {_kind(value)} of {arr.dtype.kind!r} values (dtype {arr.dtype}), expected 3 numbers")
     if n is None:
         if arr.shape != (3,):
-            raise ValueError(f"returned shape {arr.shape}, expected (3,)")
+            raise BadValue(f"returned shape {arr.shape}, expected (3,)")
         a = arr.astype(float)
         return float(a[0]), float(a[1]), float(a[2])
     if arr.shape == (3,):
         a = arr.astype(float)
         return float(a[0]), float(a[1]), float(a[2])
     if arr.shape not in ((3, n), (3, 1)):
-        raise ValueError(f"returned shape {arr.shape}, expected (3,) or (3, {n})")
+        raise BadValue(f"returned shape {arr.shape}, expected (3,) or (3, {n})")
     a = arr.astype(float)
     return tuple(a[i] if arr.shape[1] == n else float(a[i, 0]) for i in range(3))
 
@@ -239,21 +242,27 @@ class Guarded:
         return self.failures[j if len(self.failures) > 1 else 0]
 
     def _call(self, method: str, fn: Callable[[], Any]) -> Any:
-        return call_user(fn, lambda exc: _Raised(method, f"raised {describe_exception(exc)}"))
+        def on_error(exc: BaseException) -> _Raised:
+            if isinstance(exc, BadValue):
+                return _Raised(method, str(exc))
+            return _Raised(method, f"raised {describe_exception(exc)}")
+        return call_user(fn, on_error)
 
     def _answer(self, method: str, getter: Callable[[], Any], optional: bool = False) -> tuple | None:
         """A guarded, checked answer (components), or NaN for a failed shadow."""
         if self.dead:
             return None if optional else self._nan
+
+        def checked() -> Any:  # the check too runs the user's code (__array__, __len__, ...)
+            value = getter()
+            if (optional and value is None) or not self.check_values:
+                return value
+            return components(value, self.n)
+
         try:
-            value = self._call(method, getter)
+            value = self._call(method, checked)
             if optional and value is None:
                 return None
-            if self.check_values:
-                try:
-                    value = components(value, self.n)
-                except ValueError as exc:
-                    raise _Raised(method, str(exc)) from None
         except _Raised as bad:
             self._fault(bad.method, bad.detail)
             return None if optional else self._nan

@@ -136,6 +136,8 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
                         "the offline fit assumes one plant over the whole log")
     failed = {name: e["failed"] for name, e in estimators.items() if "failed" in e}
     for name, f in failed.items():
+        if estimators[name]["role"] == "control":  # the divergence warning says it already
+            continue
         at = f"t = {f['at_s']:.4f} s" if f.get("at_s") is not None else "the end"
         warnings.append(f"estimator {name} ({estimators[name]['role']}) failed at {at}: {f['reason']}; "
                         "its estimates are null from then on")

@@ -303,7 +303,8 @@ class BatchFlight:
             for i in range(n):
                 if reasons[i] is None:
                     t = float(clock[i])
-                    self.faults[i] = Fault(f"control-role estimator {exc}", t, self.estimator.name, exc.method)
+                    self.faults[i] = Fault(f"control-role estimator {exc} at the end of the flight, t = {t:.4f} s", t,
+                                           self.estimator.name, exc.method)
                     reasons[i], at[i] = self.faults[i].reason, t
             return np.full((n, 3), np.nan), np.full((n, 3), np.nan)
         w1_f = np.array(np.broadcast_arrays(*w1, np.zeros(n))[:3]).T

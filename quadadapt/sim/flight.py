@@ -296,7 +296,9 @@ class Flight:
         self.path = self.choose_path()
         start = time.perf_counter()
         reason, at, interrupted = None, None, None
-        with watch_sigint():  # a KeyboardInterrupt an estimator raises itself is its failure
+        # A KeyboardInterrupt an estimator raises itself is its failure; an estimator's overflow
+        # is reported by its guard (failed or diverged, with the time), not as a numpy warning.
+        with watch_sigint(), np.errstate(all="ignore"):
             try:
                 if self.path == "compiled":  # same numbers as the loop below (tested to 1e-12)
                     reason, at = compiled_run.fly_single(self, progress)
@@ -321,7 +323,8 @@ class Flight:
             for key in ("ci95_kg_m2", "products_kg_m2", "torque_bias_nm"):  # what the summary will read
                 getattr(est, key)()
         except EstimatorFault as exc:
-            self.fault = Fault(f"control-role estimator {exc}", t, self.estimator.name, exc.method)
+            self.fault = Fault(f"control-role estimator {exc} at the end of the flight, t = {t:.4f} s", t,
+                               self.estimator.name, exc.method)
             return self.fault.reason, t
         if finite_components(both):
             return None, None

@@ -70,7 +70,7 @@ class ControlLoop:
             self.on_fault(mask, lambda j: Fault(reason(j), t, name, method))
 
     def _estimator_fault(self, exc: EstimatorFault, t: float, active: np.ndarray | None) -> None:
-        self._fault(t, active, lambda j: f"control-role estimator {exc}", method=exc.method)
+        self._fault(t, active, lambda j: f"control-role estimator {exc} at t = {t:.4f} s", method=exc.method)
 
     def _estimates(self, t: float, active: np.ndarray | None):
         """The control-role estimates the law will use, checked (None: every flight ended)."""
