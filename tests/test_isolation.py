@@ -365,21 +365,24 @@ def test_the_benchmark_names_a_user_class_that_exits_at_import(tmp_path, monkeyp
     assert "quitter" in one_error_line(err) and "SystemExit" in err
 
 
-def test_a_genuine_ctrl_c_inside_a_user_estimator_still_interrupts(tmp_path, user_module):
-    (user_module / "iso_sigint.py").write_text(USER + '''
+@pytest.mark.parametrize("sig,code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_genuine_signal_inside_a_user_estimator_still_interrupts(tmp_path, user_module, sig, code):
+    module = f"iso_self_{sig.lower()}"  # one module per case: an imported module is cached
+    (user_module / f"{module}.py").write_text(USER + f'''
 
 class SelfSignal(Bad):
     def update(self, sig, dt_s):
         if sig.t_s >= 0.05 and not getattr(self, "sent", False):
             import os, signal
             self.sent = True
-            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.{sig})
 ''')
-    raw = scenario_dict([{"type": "custom", "name": "sig", "class_path": "iso_sigint:SelfSignal"}], control="sig")
-    code, err, out = run_dict(tmp_path, raw)
-    assert code == 130, err
+    raw = scenario_dict([{"type": "custom", "name": "sig", "class_path": f"{module}:SelfSignal"}], control="sig")
+    got, err, out = run_dict(tmp_path, raw)
+    assert got == code, err
     s = summary_of(out)
-    assert s["status"] == "interrupted" and s["sim_time_s"] == pytest.approx(0.05, abs=2e-3)
+    assert s["status"] == "interrupted" and s["interrupted"] == sig and s["sim_time_s"] == pytest.approx(0.05, abs=2e-3)
+    assert "failed" not in s["estimators"]["sig"]
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the watch is gone
 
 
@@ -556,3 +559,23 @@ def test_the_compiled_path_never_calls_a_nan_flight_ok():
         bf.estimator._w2 = (np.array([np.nan, 0.01]), 0.01, 0.02)
         res = bf.run()
         assert bf.path == path and res[0].diverged_reason is not None and res[1].diverged_reason is None
+
+
+def test_outside_the_main_thread_a_keyboard_interrupt_is_the_estimators_own(user_module):
+    """Signal handlers run in the main thread only (a Dask worker flies in a task thread)."""
+    import threading
+
+    box = {}
+
+    def fly() -> None:
+        try:
+            box["result"] = _fly(scenario_dict([bad("update", "kbi", at=0.05)], duration_s=0.1))
+        except BaseException as exc:  # noqa: BLE001 - the test reports it
+            box["error"] = exc
+
+    thread = threading.Thread(target=fly)
+    thread.start()
+    thread.join(60)
+    assert "error" not in box, box.get("error")
+    r = box["result"]
+    assert r.interrupted is None and r.estimators["mine"]["failed"]["reason"].endswith("raised KeyboardInterrupt")

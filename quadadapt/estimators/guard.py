@@ -21,8 +21,10 @@ The rule (documented in the README, tested in tests/test_isolation.py):
 Ctrl-C: while :func:`watch_sigint` is active (the flight and the import hold it, in the main
 thread), a genuine SIGINT is counted before it raises ``KeyboardInterrupt``; a
 ``KeyboardInterrupt`` that arrives with no SIGINT counted was raised by the estimator itself and
-is that estimator's failure. Where the watch cannot be installed (another thread, a caller's own
-SIGINT handler), every ``KeyboardInterrupt`` is taken as a Ctrl-C and interrupts the run.
+is that estimator's failure. Outside the main thread (a Dask worker's task thread) Python runs
+no signal handler, so every ``KeyboardInterrupt`` there is the estimator's own. In the main
+thread under a caller's own SIGINT handler (no watch), every ``KeyboardInterrupt`` is taken as a
+Ctrl-C and interrupts the run.
 
 Pure Python and numpy: no MuJoCo, YAML or Rerun.
 """
@@ -114,6 +116,8 @@ def genuine(exc: BaseException, sigints_before: int) -> bool:
     if isinstance(exc, Interrupted):
         return True
     if isinstance(exc, KeyboardInterrupt):
+        if threading.current_thread() is not threading.main_thread():
+            return False  # Python runs signal handlers in the main thread only: this one was raised
         return _sigint["count"] != sigints_before or _sigint["installed"] == 0
     return not isinstance(exc, (Exception, SystemExit))  # GeneratorExit and the like
 
