@@ -579,3 +579,29 @@ def test_outside_the_main_thread_a_keyboard_interrupt_is_the_estimators_own(user
     assert "error" not in box, box.get("error")
     r = box["result"]
     assert r.interrupted is None and r.estimators["mine"]["failed"]["reason"].endswith("raised KeyboardInterrupt")
+
+
+@pytest.mark.parametrize("entry", [{"type": "concurrent"}, {"type": "drem"},
+                                   {"type": "rls", "cov_eig_max": 1.0, "reset_min_eig": 1e-9}, {"type": "iv", "cov_eig_max": 1.0},
+                                   {"type": "composite"}])
+def test_one_flights_nan_in_a_batch_leaves_the_estimator_running_for_the_others(entry):
+    """A zoo estimator's eigen-decompositions take a NaN row (no LinAlgError for the batch)."""
+    from quadadapt.sim.batch import BatchFlight
+
+    raws = [scenario_dict([{**entry, "name": "z"}], duration_s=0.3) for _ in range(2)]
+    raws[1]["seed"] = 1
+    bf = BatchFlight([parse_scenario(r, source=f"s{i}") for i, r in enumerate(raws)], path="python")
+    inner = bf.shadows[0].inner
+    real = type(inner).update
+
+    def update(self, sig, dt_s):
+        if sig.t_s >= 0.1:  # flight 0's gyro goes NaN: its regression, stacks and matrices with it
+            sig = sig._replace(nu_rad_s=tuple(np.where([True, False], np.nan, c) for c in sig.nu_rad_s))
+        real(self, sig, dt_s)
+
+    inner.update = update.__get__(inner)
+    res = bf.run()
+    lost = res[0].estimators["z"]  # failed from the NaN on, or (DREM: Δ = 0) holding its last estimate
+    assert lost["failed"]["at_s"] >= 0.1 if "failed" in lost else np.isfinite(lost["inertia_kg_m2"]).all()
+    assert "LinAlgError" not in str(lost.get("failed"))
+    assert "failed" not in res[1].estimators["z"] and np.isfinite(res[1].estimators["z"]["inertia_kg_m2"]).all()

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from .base import RateSignals, from_rows
-from .regression import RegressionEstimator, RegressionPoint, make_regression
+from .regression import RegressionEstimator, RegressionPoint, eigvalsh_rows, make_regression
 
 
 class ConcurrentLearningEstimator(RegressionEstimator):
@@ -108,11 +108,11 @@ class ConcurrentLearningEstimator(RegressionEstimator):
         if not np.any(full):
             return
         info = self._info(self._stack_phi)  # (n, p, p)
-        lam_now = np.linalg.eigvalsh(info)[:, 0]
+        lam_now = eigvalsh_rows(info)[:, 0]
         cand_info = self._info(phi_s[:, None])  # (n, p, p)
         slot_info = np.einsum("nsaj,nsak->nsjk", self._stack_phi, self._stack_phi)
         trial = info[:, None] - slot_info + cand_info[:, None]  # (n, S, p, p)
-        lam_trial = np.linalg.eigvalsh(trial)[:, :, 0]
+        lam_trial = eigvalsh_rows(trial)[:, :, 0]
         best = np.argmax(lam_trial, axis=1)
         better = full & (lam_trial[rows, best] > lam_now)
         if np.any(better):
@@ -142,7 +142,7 @@ class ConcurrentLearningEstimator(RegressionEstimator):
 
     def stack_min_eig(self) -> Any:
         """λ_min of the stack's information Σ Φ̃_jᵀΦ̃_j (scaled units, N²·m²), per flight."""
-        lam = np.linalg.eigvalsh(self._info(self._stack_phi))[:, 0]
+        lam = eigvalsh_rows(self._info(self._stack_phi))[:, 0]
         return from_rows(lam[:, None], self._like)[0]
 
     def diagnostics(self) -> dict[str, Any]:

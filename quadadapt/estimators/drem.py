@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from .base import RateSignals, from_rows
-from .regression import RegressionEstimator, RegressionPoint, make_regression
+from .regression import RegressionEstimator, RegressionPoint, eigh_rows, make_regression
 
 
 class DREMEstimator(RegressionEstimator):
@@ -101,7 +101,7 @@ class DREMEstimator(RegressionEstimator):
         c = np.where(ok, mean_eig, 1.0)
         omega_n = self._omega / c[:, None, None]
         yn = self._yv / c[:, None]
-        lam, q = np.linalg.eigh(0.5 * (omega_n + np.swapaxes(omega_n, 1, 2)))
+        lam, q = eigh_rows(0.5 * (omega_n + np.swapaxes(omega_n, 1, 2)))
         lam = np.maximum(lam, 0.0)  # PSD up to roundoff
         delta = np.prod(lam, axis=1)
         # adj(Ω_n) = Q·diag(Π_{j≠i} λ_j)·Qᵀ

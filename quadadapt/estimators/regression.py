@@ -59,6 +59,27 @@ N_PRIMITIVES = 13
 _PP, _QQ, _RR, _QR, _PR, _PQ = range(3, 9)
 
 
+def eigh_rows(sym: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.linalg.eigh`` over stacked symmetric matrices (..., p, p), a non-finite matrix giving
+    NaN eigenvalues and vectors instead of LinAlgError: in a batch one flight's lost estimate
+    (reported by its guard) must not stop the estimator for the others. Finite input: eigh's
+    own bits."""
+    finite = np.isfinite(sym).all(axis=(-2, -1))
+    if finite.all():
+        return np.linalg.eigh(sym)
+    lam, q = np.linalg.eigh(np.where(finite[..., None, None], sym, np.eye(sym.shape[-1])))
+    return np.where(finite[..., None], lam, np.nan), np.where(finite[..., None, None], q, np.nan)
+
+
+def eigvalsh_rows(sym: np.ndarray) -> np.ndarray:
+    """``np.linalg.eigvalsh`` like :func:`eigh_rows` (NaN for a non-finite matrix)."""
+    finite = np.isfinite(sym).all(axis=(-2, -1))
+    if finite.all():
+        return np.linalg.eigvalsh(sym)
+    lam = np.linalg.eigvalsh(np.where(finite[..., None, None], sym, np.eye(sym.shape[-1])))
+    return np.where(finite[..., None], lam, np.nan)
+
+
 @dataclass(frozen=True)
 class ParameterLayout:
     """Which parameters the regression carries: 3 diagonal inertias, optionally the 3 products

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from .base import RateSignals, Vec3, from_rows
-from .regression import RegressionEstimator, RegressionPoint, make_regression
+from .regression import RegressionEstimator, RegressionPoint, eigh_rows, make_regression
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
 
@@ -209,12 +209,9 @@ class RLSEstimator(RegressionEstimator):
             p_mat = p_mat * factor[:, None, None]
         if self.cov_eig_max is not None or self.reset_min_eig is not None:
             sym = 0.5 * (p_mat + np.swapaxes(p_mat, 1, 2))
-            # eigh fails (LinAlgError) on a non-finite row: such a flight's estimate is already
-            # lost (NaN, reported by the guard as a failed estimator); the others go on.
-            finite = np.isfinite(sym).all(axis=(1, 2))
-            if not finite.all():
-                sym = np.where(finite[:, None, None], sym, np.eye(p)[None])
-            lam, q = np.linalg.eigh(sym)
+            # A non-finite row (a flight whose estimate is lost, reported by its guard) gives
+            # NaN, not LinAlgError: the other flights of a batch go on.
+            lam, q = eigh_rows(sym)
             if self.cov_eig_max is not None and np.any(lam > self.cov_eig_max):
                 lam_c = np.minimum(lam, self.cov_eig_max)
                 p_mat = np.einsum("nij,nj,nkj->nik", q, lam_c, q)

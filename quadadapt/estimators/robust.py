@@ -142,8 +142,11 @@ def project_inertia(
     dist = np.where(ok, np.sum((cand - x[:, None, :]) ** 2, axis=2), np.inf)
     pick = np.argmin(dist, axis=1)
     rows = np.arange(n)
-    best = np.where(inside[:, None], x, cand[rows, pick])
-    best_d = np.where(inside, 0.0, dist[rows, pick])
+    # A non-finite point (a flight whose estimate is lost, which its guard reports) stays as it
+    # is: it says nothing about the bounds, and the other flights of a batch go on.
+    keep = inside | ~np.isfinite(x).all(axis=1)
+    best = np.where(keep[:, None], x, cand[rows, pick])
+    best_d = np.where(keep, 0.0, dist[rows, pick])
     if np.any(~np.isfinite(best_d)):
         raise ValueError("the consistent-inertia set is empty for these bounds")
     if scalar:
