@@ -237,7 +237,8 @@ class Guarded:
         for j in idx:
             if self.failures[j] is None:
                 self.failures[j] = {"method": method, "at_s": when, "reason": f"{self.label}: {method} {detail}"}
-        self.dead = self.dead or dead
+        # Failed in every flight: nothing left to compute (and nothing it does can matter).
+        self.dead = self.dead or dead or all(f is not None for f in self.failures)
 
     def failed_mask(self) -> np.ndarray:
         return np.array([f is not None for f in self.failures])
