@@ -76,7 +76,7 @@ class FlightResult:
     events: list = field(default_factory=list)  # applied events, with the truth after each
 
 
-def _final(answer, j: int = 0, n: int | None = None) -> np.ndarray:
+def _final(answer, j: int = 0) -> np.ndarray:
     """An estimator's final (3,) answer for flight j; NaN where it cannot give one."""
     try:
         rows = as_rows(answer())
