@@ -30,3 +30,15 @@ def shipped_runs(tmp_path_factory):
         return cache[name]
 
     return get
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _no_mujoco_log_file():
+    """Tests that fly through the library (not cli.main, which does the same) keep MuJoCo's
+    warnings out of MUJOCO_LOG.TXT in the working folder; a flight's warnings are in its MjData."""
+    import mujoco
+
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: None)
+    yield
+    mujoco.set_mju_user_warning(previous)
