@@ -18,6 +18,7 @@ from quadadapt.estimators.base import Estimator
 from quadadapt.estimators.paper import PaperLaw, PaperLawParams
 from quadadapt.estimators.zoo import ZOO
 from quadadapt.plant.vehicle import GroundTruth, Vehicle, build_model, nominal_mixer
+from quadadapt.config.schema import CONTROL_ROLE
 from quadadapt.scenario import Scenario, to_plain
 
 
@@ -133,12 +134,15 @@ def estimators(scenarios: Sequence[Scenario], truths: Sequence[GroundTruth], xp=
             est = _zoo_estimator(section, first)
         est.reset(_per_flight([w1 for w1, _ in plain], xp), _per_flight([w2 for _, w2 in plain], xp))
         built[section.name] = est
+    # The control role by the rule, never by a name: controller.estimator is either the
+    # controller section's own law (CONTROL_ROLE) or the name of a shadow it promotes. (The schema
+    # refuses a shadow named CONTROL_ROLE; a record built around it still flies the section's law.)
     chosen = first.controller.estimator
-    if chosen in built:
-        control = built.pop(chosen)
-    else:
-        control = PaperLaw(paper_params(scenarios, xp), xp)
+    if chosen == CONTROL_ROLE:
+        control = PaperLaw(paper_params(scenarios, xp), xp, name=CONTROL_ROLE)
         control.reset(_vec([w1 for w1, _ in starts], xp), _vec([w2 for _, w2 in starts], xp))
+    else:
+        control = built.pop(chosen)
     return control, list(built.values())
 
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+
+import numpy as np
 from typing import Annotated, Any, ClassVar, Literal, Optional
 
 from pydantic import AfterValidator, BeforeValidator, model_validator
@@ -191,6 +193,15 @@ class PayloadEvent(_Record):
     inertia_kg_m2: Vec3(ge=0, le=1e3) = (0.0, 0.0, 0.0)
     com_m: Vec3(ge=-10, le=10) = (0.0, 0.0, 0.0)
 
+    @model_validator(mode="after")
+    def _rigid(self) -> "PayloadEvent":
+        from quadadapt.events.plant import payload_problem
+
+        problem = payload_problem(self.inertia_kg_m2)
+        if problem is not None:
+            raise fail(problem, "inertia_kg_m2")
+        return self
+
 
 @record
 class InertiaStepEvent(_Record):
@@ -256,6 +267,58 @@ def realism_problem(scenario: Any) -> tuple[str, str] | None:
             return (f"events[{i}].type", "a gyro bias step needs sensors: {type: realistic} with the gyro enabled")
         if e.t_s >= scenario.simulation.duration_s:
             return (f"events[{i}].t_s", f"{e.t_s:g} s is not inside the flight (duration {scenario.simulation.duration_s:g} s)")
+    return event_vehicle_problem(scenario)
+
+
+def event_vehicle_problem(scenario: Any) -> tuple[str, str] | None:
+    """The events against the vehicle they act on: every mass-property event is applied, in
+    order, to the true vehicle the scenario describes, with the flight's own arithmetic
+    (quadadapt.events.plant), and the body after each must be one the model handles (mass and
+    principal moments within the schema's bounds, the triangle inequalities), so that a flight
+    never finds out mid-air."""
+    from quadadapt.config.schema import INERTIA, MASS, MIN_INERTIA_KG_M2, MIN_MASS_KG
+    from quadadapt.errors import ParameterError
+    from quadadapt.events import plant as event_plant
+    from quadadapt.plant.vehicle import check_inertia_tensor
+
+    if not any(e.type in ("payload", "inertia_step") for e in scenario.events):
+        return None
+    nominal, perturbation = scenario.nominal(), scenario.perturbation()
+    props = event_plant.MassProperties(float(perturbation.mass(nominal)), np.array(perturbation.com_offset_m, dtype=float),
+                                       np.array(perturbation.inertia_tensor(nominal), dtype=float))
+    for i, e in enumerate(scenario.events):
+        if e.type == "payload":
+            sign = 1 if e.action == "attach" else -1
+            remaining = props.mass_kg + sign * e.mass_kg
+            if remaining < MIN_MASS_KG:
+                return (f"events[{i}].mass_kg", f"dropping {e.mass_kg:g} kg at t = {e.t_s:g} s from a vehicle of "
+                                                f"{props.mass_kg:.6g} kg leaves {remaining:.6g} kg (at least {MIN_MASS_KG:g} kg "
+                                                "must remain); a drop removes a payload the vehicle carries: attach it "
+                                                "first, or lighten the drop")
+            what = f"the payload {e.action} at t = {e.t_s:g} s"
+            try:
+                props = event_plant.with_payload(props, e.mass_kg, e.com_m, e.inertia_kg_m2, sign)
+            except (ParameterError, ValueError, np.linalg.LinAlgError) as exc:
+                props, failed = None, str(exc).split(": ", 2)[-1]
+            key = f"events[{i}]"
+        elif e.type == "inertia_step":
+            what = f"the inertia step at t = {e.t_s:g} s"
+            try:
+                props = event_plant.with_inertia_scale(props, e.inertia_scale)
+            except (ParameterError, ValueError, np.linalg.LinAlgError) as exc:
+                props, failed = None, str(exc).split(": ", 2)[-1]
+            key = f"events[{i}].inertia_scale"
+        else:
+            continue
+        problem = f"leaves no rigid body: {failed}" if props is None else event_plant.body_problem(
+            props, MIN_MASS_KG, MASS["le"], MIN_INERTIA_KG_M2, INERTIA["le"])
+        if problem is None:
+            try:
+                check_inertia_tensor(props.inertia_kg_m2, "events")
+            except ParameterError as exc:
+                problem = "leaves no rigid body: " + str(exc).partition(": ")[2]
+        if problem is not None:
+            return (key, f"{what} {problem}")
     return None
 
 

@@ -33,11 +33,18 @@ _TABLE1 = VehicleParams()
 # initial values (the nominal, wrong inertia by default). fixed-true: frozen at the true values
 # read from the compiled model (the best this controller structure can do with known inertia).
 VARIANTS = ("adaptive", "fixed-nominal", "fixed-true")
+# The name of the controller section's own law in the control role (controller.estimator's
+# default); no shadow estimator may take it.
+CONTROL_ROLE = "paper"
 
 # ---------------------------------------------------------------------------- bounds (README table)
 MASS = dict(gt=0, le=1e3, at_least=(1e-3, "lighter vehicles are outside what the model and MuJoCo handle"))  # kg
 INERTIA = dict(gt=0, le=1e3, at_least=(1e-7, "smaller moments are outside what the model and MuJoCo handle"))  # kg·m²
 MIN_MASS_KG, MIN_INERTIA_KG_M2 = 1e-3, 1e-7
+# The flight's log (samples x columns x 8 bytes) is held in memory, written to flight.npz and
+# sent to the recording: a flight uses about 150 MB plus four times its log, so this bound keeps
+# a flight near 1 GB (the shipped scenarios log 2 MB or less).
+MAX_LOG_BYTES = 200_000_000
 SCALE = dict(ge=1e-3, le=1e3)  # factors on nominal values
 LENGTH = dict(ge=-1e4, le=1e4)  # m, positions and amplitudes
 ANGLE = dict(ge=-1e3, le=1e3)  # rad
@@ -190,7 +197,7 @@ class ControllerSection(_Record):
     projection: Section(ProjectionSection) = dataclasses.field(default_factory=ProjectionSection)
     robust: Section(RobustSection) = dataclasses.field(default_factory=RobustSection)
     # Which estimator feeds the control law: "paper" (the law configured by this section) or the
-    # name of an entry of the top-level estimators: list.
+    # name of an entry of the top-level estimators: list (the only way to choose the control role).
     estimator: SafeName = "paper"
 
 
@@ -374,6 +381,25 @@ class RLSEstimatorSection(_RegressionOptions):
     reset_min_eig: Num(gt=0, le=1e12) | None = None
     row_std_nm: Num(gt=0, le=1e3) = 1e-3
 
+    @model_validator(mode="after")
+    def _covariance_limits(self) -> RLSEstimatorSection:
+        # In scaled units P starts at the identity (estimators/rls.py); the limits are applied
+        # before the reset test, so a floor the limited P can never reach resets it at every point.
+        floor, p = self.reset_min_eig, 3 * (1 + self.products + self.bias)
+        if floor is None:
+            return self
+        if self.cov_eig_max is not None and floor >= self.cov_eig_max:
+            raise fail(f"the reset floor {floor:g} is not below the eigenvalue ceiling cov_eig_max {self.cov_eig_max:g}, so "
+                       "P would be reset at every point; give reset_min_eig < cov_eig_max", "reset_min_eig")
+        if self.cov_trace_max is not None and floor * p >= self.cov_trace_max:
+            raise fail(f"the reset floor {floor:g} is not below cov_trace_max / {p} parameters = {self.cov_trace_max / p:g} "
+                       "(the largest smallest eigenvalue a P of that trace has), so P would be reset at every point; "
+                       "lower reset_min_eig or raise cov_trace_max", "reset_min_eig")
+        if floor >= 1.0 and self.forgetting_time_s is None:
+            raise fail(f"{floor:g} is not below 1: without forgetting P only shrinks from its start P0 = I (scaled units), "
+                       "so a floor at or above 1 resets it at every point; give a value below 1", "reset_min_eig")
+        return self
+
 
 @record
 class IVEstimatorSection(RLSEstimatorSection):
@@ -382,6 +408,13 @@ class IVEstimatorSection(RLSEstimatorSection):
     type: Literal["iv"] = "iv"
     name: SafeName = "iv"
     instrument_delay_windows: Int(ge=1, le=100) = 1
+
+    @model_validator(mode="after")
+    def _window_form(self) -> IVEstimatorSection:
+        if self.form != "window":
+            raise fail(f"the IV estimator needs form 'window' (its instrument is an earlier, disjoint window's regressor), "
+                       f"got {self.form!r}", "form")
+        return self
 
 
 @record
@@ -452,10 +485,16 @@ MAX_ESTIMATORS = 32
 
 
 def _unique_names(estimators: tuple) -> tuple:
+    """Names are unique across the control role and the shadows: a shadow named like the control
+    role would be taken for it (and its estimates reported as the controller's)."""
     if len(estimators) > MAX_ESTIMATORS:
         raise fail(f"at most {MAX_ESTIMATORS} shadow estimators, got {len(estimators)}")
     seen: dict[str, int] = {}
     for i, e in enumerate(estimators):
+        if e.name == CONTROL_ROLE:
+            raise fail(f"{CONTROL_ROLE!r} is the control role's name (the controller section's law), so a shadow may not "
+                       f"take it; give this one another name (e.g. name: {e.type}-shadow), and choose what steers with "
+                       "controller.estimator", f"[{i}].name")
         if e.name in seen:
             raise fail(f"{e.name!r} is already the name of estimators[{seen[e.name]}]; give each a unique name", f"[{i}].name")
         seen[e.name] = i
@@ -498,7 +537,7 @@ class Scenario(_Record):
 
     @model_validator(mode="after")
     def _cross_field(self) -> Scenario:
-        problem = self._problem() or realism.realism_problem(self)
+        problem = self._problem() or realism.realism_problem(self) or self._excitation_problem()
         if problem is not None:
             raise fail(problem[1], problem[0])
         return self
@@ -537,7 +576,7 @@ class Scenario(_Record):
                                      tuple(nominal.inertia_kg_m2), nominal.arm_length_m, nominal.yaw_coeff_m, f_max,
                                      t.candidates, t.design_seed)
         except ValueError as exc:
-            raise ScenarioError(str(exc)) from None
+            raise ScenarioError(f"trajectory: {exc}") from None
 
     @property
     def control_dt_s(self) -> float:
@@ -586,10 +625,10 @@ class Scenario(_Record):
         sim = self.simulation
         chosen = self.controller.estimator
         names = [e.name for e in self.estimators]
-        if chosen != "paper" and chosen not in names:
-            known = ", ".join(["paper", *names])
-            return ("controller.estimator", f"no estimator named {chosen!r}; known: {known} (paper: this section's law)")
-        if chosen != "paper" and self.controller.variant != "adaptive":
+        if chosen != CONTROL_ROLE and chosen not in names:
+            known = ", ".join([CONTROL_ROLE, *names])
+            return ("controller.estimator", f"no estimator named {chosen!r}; known: {known} ({CONTROL_ROLE}: this section's law)")
+        if chosen != CONTROL_ROLE and self.controller.variant != "adaptive":
             return ("controller.estimator", f"the {self.controller.variant} baseline freezes the paper's law; "
                                             "it takes estimator: paper")
         steps = sim.timestep_s * self.steps_per_control
@@ -626,6 +665,80 @@ class Scenario(_Record):
             return ("controller.alpha",
                     f"α·Δt·Î/I = {loop_gain:.3g} >= 2: the discrete rate loop is unstable at "
                     f"{sim.control_rate_hz:g} Hz; raise simulation.control_rate_hz above {need_hz:.0f} Hz or lower alpha")
+        return self._estimator_problem() or self._log_problem()
+
+    def _estimator_problem(self) -> tuple[str, str] | None:
+        """Estimator settings that only make sense against the control period and the flight."""
+        dt = self.control_dt_s
+        for i, e in enumerate(self.estimators):
+            if e.type not in ("rls", "iv"):
+                continue
+            at = f"estimators[{i}]"
+            periods = max(1, int(round(e.window_s / dt)))  # what the regression's window form counts
+            if e.type == "iv" and periods < 2:
+                return (f"{at}.window_s", f"the IV estimator needs windows of at least two control periods "
+                                          f"({2 * dt:g} s at {self.simulation.control_rate_hz:g} Hz), got {e.window_s:g} s")
+            span = periods * dt if e.form == "window" else dt
+            what = f"one regression point ({span:g} s, the {'window' if e.form == 'window' else 'control period'})"
+            t_forget = e.forgetting_time_s
+            if t_forget is not None and t_forget < span:
+                return (f"{at}.forgetting_time_s", f"{t_forget:g} s is shorter than {what}: each point would keep only "
+                                                   f"exp(-{span / t_forget:.3g}) of the past; give at least {span:g} s")
+            duration = self.simulation.duration_s
+            if t_forget is not None and e.cov_trace_max is None and e.cov_eig_max is None and duration > 600 * t_forget:
+                return (f"{at}.forgetting_time_s", f"without cov_trace_max or cov_eig_max, forgetting grows P by e^(t/T) in "
+                                                   f"directions the flight does not excite: over {duration:g} s with T = "
+                                                   f"{t_forget:g} s it overflows; set a covariance limit or a longer "
+                                                   "forgetting_time_s")
+        return None
+
+    def log_columns(self) -> int:
+        """Numbers per logged sample of a single flight (sim/recorder.py's columns, the paper's
+        Lyapunov function, 3 per shadow estimator, the realism columns of sim/plant_io.py)."""
+        from quadadapt.sim.recorder import LOG_COLUMNS
+
+        columns = sum(LOG_COLUMNS.values()) + 1 + 3 * len(self.estimators)
+        if realism.has_realism(self):
+            columns += 7  # true mass, inertia and CoM
+            if self.sensors.type != "identity":
+                columns += 14 + (3 if self.sensors.gyro.enabled else 0)
+            columns += 3 if not self.wind.calm else 0
+            columns += 4 if self.actuation.delay_periods > 0 else 0
+        return columns
+
+    @property
+    def log_samples(self) -> int:
+        """Samples the flight's log holds: every controls_per_log-th of its control updates."""
+        updates = int(round(self.simulation.duration_s / self.control_dt_s))
+        return -(-updates // self.controls_per_log)
+
+    def _log_problem(self) -> tuple[str, str] | None:
+        samples, columns = self.log_samples, self.log_columns()
+        size = samples * columns * 8
+        if size <= MAX_LOG_BYTES:
+            return None
+        rate = self.logging.rate_hz * MAX_LOG_BYTES / size
+        return ("logging.rate_hz", f"the log would hold {samples:,} samples x {columns} columns = {size / 1e6:,.0f} MB "
+                                   f"(simulation.duration_s x logging.rate_hz x columns), above the {MAX_LOG_BYTES / 1e6:g} MB "
+                                   f"a flight may log; lower logging.rate_hz to at most {rate:.4g} Hz or shorten the flight")
+
+    def _excitation_problem(self) -> tuple[str, str] | None:
+        """The designed manoeuvre, found now (and cached for the flight): too costly a search, or
+        one that finds no feasible candidate, is refused here rather than before take-off."""
+        if self.trajectory.type != "excitation":
+            return None
+        from quadadapt.control.excitation import MAX_DESIGN_EVALUATIONS, time_samples
+
+        t = self.trajectory
+        if t.candidates * time_samples(t.horizon_s) > MAX_DESIGN_EVALUATIONS:
+            return ("trajectory.candidates", f"{t.candidates:,} candidates on {time_samples(t.horizon_s):,} time samples "
+                                             f"(horizon_s {t.horizon_s:g}) are {t.candidates * time_samples(t.horizon_s):,} "
+                                             f"evaluations, above the {MAX_DESIGN_EVALUATIONS:,} the design may take (a few "
+                                             "seconds); lower candidates or horizon_s")
+        try:
+            self.excitation_design()
+        except ScenarioError as exc:
+            return ("trajectory", str(exc).partition(": ")[2])
         return None
 
     def check(self, path: str = "") -> None:

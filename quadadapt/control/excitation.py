@@ -53,6 +53,9 @@ def _evaluate(amp, freq, phase, yaw_amp, yaw_period, t, mass_kg, drag_kt, g, ine
     norm = np.linalg.norm(a, axis=1)
     b3 = a / norm[:, None]
     tilt = np.degrees(np.arccos(np.clip(b3[:, 2], -1.0, 1.0)))
+    low, high, tilt_max = limits
+    if not np.max(tilt) <= tilt_max:  # infeasible already: skip the costly rest (most candidates end here)
+        return False, math.nan, float(np.max(tilt)), (math.nan, math.nan)
     psi = yaw_amp * np.sin(2.0 * np.pi * t / yaw_period)
     b1c = np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], axis=1)
     b2 = np.cross(b3, b1c)
@@ -69,7 +72,6 @@ def _evaluate(amp, freq, phase, yaw_amp, yaw_period, t, mass_kg, drag_kt, g, ine
     ix, iy, iz = inertia
     tau = np.stack([ix * pd + (iz - iy) * q * r, iy * qd + (ix - iz) * r * p, iz * rd + (iy - ix) * p * q], axis=1)
     thrust = np.concatenate([(mass_kg * norm)[:, None], tau], axis=1) @ mixer_inv.T
-    low, high, tilt_max = limits
     feasible = bool(np.max(tilt) <= tilt_max and np.min(thrust) >= low * f_max and np.max(thrust) <= high * f_max)
     rows = np.stack([
         np.stack([pd, -q * r, q * r], axis=1),
@@ -80,6 +82,17 @@ def _evaluate(amp, freq, phase, yaw_amp, yaw_period, t, mass_kg, drag_kt, g, ine
     return feasible, float(np.linalg.eigvalsh(info)[0]), float(np.max(tilt)), (float(np.min(thrust)), float(np.max(thrust)))
 
 
+# The search's cost is candidates × time samples evaluations of the flatness map above (about
+# 1 µs each on one core); the scenario refuses settings above this bound before anything flies,
+# so that the design at its largest takes a few seconds (the default, 400 × 1001, is 10× below).
+MAX_DESIGN_EVALUATIONS = 4_000_000
+
+
+def time_samples(horizon_s: float) -> int:
+    """The number of time samples the design evaluates each candidate on over ``horizon_s``."""
+    return max(200, int(round(horizon_s * 200))) + 1
+
+
 @functools.lru_cache(maxsize=32)
 def design_excitation(horizon_s: float, max_tilt_deg: float, thrust_low: float, thrust_high: float, max_amplitude_m: float,
                       max_frequency_hz: float, mass_kg: float, drag_kt: float, gravity_m_s2: float,
@@ -87,11 +100,17 @@ def design_excitation(horizon_s: float, max_tilt_deg: float, thrust_low: float, 
                       f_max_n: float, candidates: int = 400, seed: int = 0) -> ExcitationDesign:
     """The best feasible candidate of a seeded random search (see the module docstring).
     ``thrust_low``/``thrust_high``: the allowed rotor thrust band as fractions of ``f_max_n``,
-    leaving room for the feedback. Raises ValueError if no candidate is feasible."""
+    leaving room for the feedback. Raises ValueError (one line, no field name) if no candidate
+    is feasible or the search would exceed :data:`MAX_DESIGN_EVALUATIONS`."""
+    work = candidates * time_samples(horizon_s)
+    if work > MAX_DESIGN_EVALUATIONS:
+        raise ValueError(f"{candidates:,} candidates on {time_samples(horizon_s):,} time samples (horizon {horizon_s:g} s) "
+                         f"are {work:,} evaluations; at most {MAX_DESIGN_EVALUATIONS:,} (a few seconds of search): "
+                         "lower candidates or horizon_s")
     rng = np.random.default_rng(seed)
     positions, spins = rotor_layout(arm_length_m)
     mixer_inv = Mixer(positions, spins, yaw_coeff_m).inverse
-    t = np.linspace(0.0, horizon_s, max(200, int(round(horizon_s * 200))) + 1)
+    t = np.linspace(0.0, horizon_s, time_samples(horizon_s))
     inertia = tuple(float(x) for x in inertia_kg_m2)
     limits = (thrust_low, thrust_high, max_tilt_deg)
     best, n_feasible = None, 0
@@ -109,8 +128,10 @@ def design_excitation(horizon_s: float, max_tilt_deg: float, thrust_low: float, 
         if best is None or score > best[0]:
             best = (score, amp, freq, phase, yaw_amp, yaw_period, tilt, band)
     if best is None:
-        raise ValueError("trajectory: no excitation candidate fits the tilt and thrust limits; "
-                         "raise max_tilt_deg or the thrust band, or lower max_amplitude_m")
+        raise ValueError(f"none of the {candidates:,} excitation candidates fits the tilt limit ({max_tilt_deg:g} deg) and "
+                         f"the rotor thrust band ({thrust_low:g}..{thrust_high:g} x {f_max_n:.4g} N; hover needs "
+                         f"{mass_kg * gravity_m_s2 / 4.0:.4g} N per rotor); raise max_tilt_deg or widen thrust_band, "
+                         "or lower max_amplitude_m or max_frequency_hz")
     score, amp, freq, phase, yaw_amp, yaw_period, tilt, band = best
     return ExcitationDesign(tuple(float(x) for x in amp), tuple(float(x) for x in freq), tuple(float(x) for x in phase),
                             yaw_amp, yaw_period, score, tilt, band, candidates, n_feasible)

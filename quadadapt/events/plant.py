@@ -68,6 +68,46 @@ def with_inertia_scale(props: MassProperties, scale) -> MassProperties:
     return MassProperties(props.mass_kg, props.com_m.copy(), i1)
 
 
+def body_problem(props: MassProperties, min_mass_kg: float, max_mass_kg: float, min_moment_kg_m2: float,
+                 max_moment_kg_m2: float) -> str | None:
+    """Why no rigid body (or none the model and MuJoCo handle) has these mass properties, or
+    None. Stricter than the flight's own check (a relative margin of 1e-9 on the triangle
+    inequalities, against the roundoff between a scenario's numbers and the compiled model's)."""
+    m = float(props.mass_kg)
+    if not m >= min_mass_kg:
+        return f"leaves {m:.6g} kg, below the {min_mass_kg:g} kg a vehicle must keep"
+    if m > max_mass_kg:
+        return f"leaves {m:.6g} kg, above the {max_mass_kg:g} kg a vehicle may have"
+    tensor = 0.5 * (props.inertia_kg_m2 + props.inertia_kg_m2.T)
+    if not np.all(np.isfinite(tensor)):
+        return "leaves a non-finite inertia"
+    eig = np.linalg.eigvalsh(tensor)
+    shown = np.round(eig, 10).tolist()
+    if eig[0] < min_moment_kg_m2:
+        return (f"leaves principal moments {shown} kg·m², below the {min_moment_kg_m2:g} kg·m² a rigid body of this "
+                "model must keep" if eig[0] > 0 else f"leaves principal moments {shown} kg·m²: no rigid body has a "
+                "moment <= 0")
+    if eig[2] > max_moment_kg_m2:
+        return f"leaves principal moments {shown} kg·m², above the {max_moment_kg_m2:g} kg·m² the model allows"
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        if eig[j] + eig[k] < eig[i] * (1 + 1e-9):
+            if eig[j] + eig[k] >= eig[i] * (1 - 1e-12) and np.count_nonzero(tensor - np.diag(np.diag(tensor))) == 0:
+                continue  # a flat body (A + B = C) exactly: allowed, as the flight allows it
+            return (f"leaves principal moments {shown} kg·m², which break the triangle inequality A + B >= C "
+                    "(no rigid body has them)")
+    return None
+
+
+def payload_problem(inertia_kg_m2) -> str | None:
+    """Why a payload's own moments (about its CoM) belong to no rigid body, or None."""
+    a, b, c = (float(x) for x in inertia_kg_m2)
+    for x, y, z, labels in ((a, b, c, "Ix + Iy >= Iz"), (b, c, a, "Iy + Iz >= Ix"), (c, a, b, "Iz + Ix >= Iy")):
+        if x + y < z * (1 - 1e-12):
+            return f"breaks the triangle inequality {labels} ({x:.6g} + {y:.6g} < {z:.6g} kg·m²): no rigid body has these moments"
+    return None
+
+
 def model_fields(props: MassProperties) -> dict[str, np.ndarray]:
     """The compiled model's body fields for these mass properties."""
     moments, iquat = _principal_axes(props.inertia_kg_m2)
