@@ -297,18 +297,17 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     """Each file as the command that takes it would see it: a scenario as ``run`` does, a sweep
     as ``sweep`` does (every flight validated, the batch rules applied), without flying."""
     from quadadapt.assets import find_scenario
-    from quadadapt.campaign.sweep import Sweep
     from quadadapt.config import load_scenario
-    from quadadapt.config.sweepfile import is_sweep_file
+    from quadadapt.config.sweepfile import is_sweep_file, validate_sweep
 
     worst = EXIT_OK
     for name in args.scenarios:
         path = find_scenario(name)
         try:
             if is_sweep_file(path):
-                sweep = Sweep(path)
-                sweep.check_batchable()
-                print(f"ok: {path} (sweep {sweep.name}, {len(sweep.flights)} flights)")
+                # Flight by flight, none kept: seconds and constant memory for the largest sweep.
+                sweep_name, flights = validate_sweep(path)
+                print(f"ok: {path} (sweep {sweep_name}, {flights} flights)")
                 continue
             scenario = load_scenario(path)
         except QuadadaptError as exc:

@@ -260,7 +260,9 @@ def check_mapping_keys(cls: type, data: Any) -> Any:
     return data
 
 
+@functools.lru_cache(maxsize=None)
 def _default_of(cls: type, name: str) -> Any:
+    """A field's default; cached (records are frozen, so the factory's product can be shared)."""
     info = cls.__pydantic_fields__[name]
     if info.default_factory is not None:
         return info.default_factory()

@@ -11,6 +11,7 @@ away from overflow, underflow and values MuJoCo would reject only at run time.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, Optional
@@ -68,7 +69,33 @@ class _Record:
         return check_used_by_values(self)
 
 
+def _surely_physical(diag: tuple[float, float, float]) -> bool:
+    """A diagonal tensor that plant.vehicle.check_inertia_tensor certainly accepts (positive, the
+    triangle inequalities with a margin), in plain floats: the check itself costs ~25 µs of
+    numpy, paid for every flight of a sweep. False means only "ask the check", which words the error."""
+    a, b, c = diag
+    margin = 1.0 + 1e-9
+    return a > 0 and b > 0 and c > 0 and b + c >= a * margin and c + a >= b * margin and a + b >= c * margin
+
+
+def _check_diagonal(diag: tuple[float, float, float], key: str) -> None:
+    if not _surely_physical(diag):
+        check_inertia_tensor(np.diag(np.array(diag, dtype=float)), key)
+
+
+@functools.lru_cache(maxsize=256)
+def _rotor_params(section: "RotorsSection") -> RotorParams:
+    return RotorParams(**to_plain(section))
+
+
+@functools.lru_cache(maxsize=256)
+def _vehicle_params(section: "NominalSection") -> VehicleParams:
+    return VehicleParams(**to_plain(section))
+
+
 def _ok_inertia(tensor: np.ndarray, key: str) -> None:
+    if np.count_nonzero(tensor - np.diag(np.diag(tensor))) == 0 and _surely_physical(tuple(np.diag(tensor))):
+        return
     try:
         check_inertia_tensor(tensor, key)
     except ParameterError as exc:
@@ -90,7 +117,8 @@ class NominalSection(_Record):
 
     @model_validator(mode="after")
     def _physical(self) -> NominalSection:
-        _ok_inertia(np.diag(self.inertia_kg_m2), "inertia_kg_m2")
+        if not _surely_physical(self.inertia_kg_m2):
+            _ok_inertia(np.diag(self.inertia_kg_m2), "inertia_kg_m2")
         return self
 
 
@@ -544,13 +572,13 @@ class Scenario(_Record):
 
     # ------------------------------------------------------------------ domain objects
     def nominal(self) -> VehicleParams:
-        return VehicleParams(**to_plain(self.vehicle.nominal))
+        return _vehicle_params(self.vehicle.nominal)  # frozen records: one VehicleParams per distinct section
 
     def perturbation(self) -> Perturbation:
         return Perturbation(**to_plain(self.vehicle.perturbation))
 
     def rotor_params(self) -> RotorParams:
-        return RotorParams(**to_plain(self.rotors))
+        return _rotor_params(self.rotors)
 
     def trajectory_fn(self) -> Trajectory:
         t = self.trajectory
@@ -644,24 +672,30 @@ class Scenario(_Record):
         mass = p.mass_kg if p.mass_kg is not None else nominal.mass_kg * p.mass_scale
         if mass < MIN_MASS_KG:
             return ("vehicle.perturbation.mass_scale", f"the true mass {mass:.3g} kg is below {MIN_MASS_KG:g} kg")
-        diag = np.array(p.inertia_kg_m2) if p.inertia_kg_m2 is not None else np.array(nominal.inertia_kg_m2) * np.array(p.inertia_scale)
+        # Plain floats (the same IEEE operations numpy would do): this runs for every flight of a sweep.
+        diag = tuple(p.inertia_kg_m2) if p.inertia_kg_m2 is not None else tuple(
+            n * k for n, k in zip(nominal.inertia_kg_m2, p.inertia_scale))
         key = "vehicle.perturbation." + ("inertia_kg_m2" if p.inertia_kg_m2 is not None else "inertia_scale")
-        if np.min(diag) < MIN_INERTIA_KG_M2:
-            return (key, f"the true inertia {np.round(diag, 10).tolist()} kg·m² has a moment below {MIN_INERTIA_KG_M2:g} kg·m²")
+        if min(diag) < MIN_INERTIA_KG_M2:
+            return (key, f"the true inertia {np.round(np.array(diag), 10).tolist()} kg·m² has a moment below {MIN_INERTIA_KG_M2:g} kg·m²")
         try:
-            check_inertia_tensor(np.diag(diag), key)
-            tensor = self.perturbation().inertia_tensor(self.nominal())
-            check_inertia_tensor(tensor, "vehicle.perturbation.products_kg_m2")
-            self.rotor_params()
+            _check_diagonal(diag, key)
+            if any(p.products_kg_m2):  # (without products the tensor is the diagonal just checked)
+                ixy, ixz, iyz = p.products_kg_m2
+                # The tensor Perturbation.inertia_tensor builds.
+                tensor = np.array([[diag[0], ixy, ixz], [ixy, diag[1], iyz], [ixz, iyz, diag[2]]])
+                check_inertia_tensor(tensor, "vehicle.perturbation.products_kg_m2")
+            _rotor_params(self.rotors)
         except ParameterError as exc:
             path, _, message = str(exc).partition(": ")
             return (path, message)
         # Forward-Euler stability of the discrete rate loop: e ← (1 − α·Δt·Î/I)·e (SPEC §4.4).
-        _, w2 = self.initial_estimates()
-        true_diag = np.diag(tensor)
-        loop_gain = float(np.max(self.controller.alpha * self.control_dt_s * w2 / true_diag))
+        est = self.controller.initial_estimate.inertia_kg_m2
+        w2 = tuple(est) if est is not None else tuple(nominal.inertia_kg_m2)
+        gain = self.controller.alpha * self.control_dt_s
+        loop_gain = max(gain * w / d for w, d in zip(w2, diag))
         if loop_gain >= 2.0:
-            need_hz = self.controller.alpha * float(np.max(w2 / true_diag)) / 2.0
+            need_hz = self.controller.alpha * max(w / d for w, d in zip(w2, diag)) / 2.0
             return ("controller.alpha",
                     f"α·Δt·Î/I = {loop_gain:.3g} >= 2: the discrete rate loop is unstable at "
                     f"{sim.control_rate_hz:g} Hz; raise simulation.control_rate_hz above {need_hz:.0f} Hz or lower alpha")

@@ -23,7 +23,8 @@ from pydantic import BeforeValidator, TypeAdapter, ValidationError, WithJsonSche
 from quadadapt.errors import ScenarioError
 from quadadapt.config.fields import MAX_KEY, SafeName, _key_text, Str, fail, record, render, short
 from quadadapt.config.loading import read_yaml
-from quadadapt.config.schema import Scenario, _Record, parse_scenario
+from quadadapt.config import realism
+from quadadapt.config.schema import MAX_LOG_BYTES, Scenario, _Record, parse_scenario, to_plain
 
 SWEEP_KEYS = ("name", "description", "base", "overrides", "grid", "random", "chunk_size", "threads")
 RANDOM_KEYS = ("count", "seed", "vary")
@@ -270,7 +271,8 @@ def load_sweep(path: str | Path) -> ExpandedSweep:
         raise ScenarioError(f"{path}: {exc}") from None
 
 
-def expand(sweep: SweepFile, path: Path) -> ExpandedSweep:
+def _base(sweep: SweepFile, path: Path) -> dict:
+    """The base scenario's plain data with the overrides merged (every flight starts from it)."""
     base_path = (path.parent / sweep.base).resolve()
     if not base_path.exists():
         raise ScenarioError(f"base: no such scenario file {base_path}")
@@ -283,7 +285,34 @@ def expand(sweep: SweepFile, path: Path) -> ExpandedSweep:
     if not isinstance(base, dict):
         raise ScenarioError(f"base: {base_path}: expected a mapping of keys to values, got {type(base).__name__} {short(base)}")
     base.setdefault("name", base_path.stem)
-    base = _merge(base, sweep.overrides)
+    return _merge(base, sweep.overrides)
+
+
+def _batch_log_columns(scenario: Scenario) -> int:
+    """Numbers per logged sample and flight of a batch (sim/batch.py: what summaries need)."""
+    from quadadapt.sim.batch import SUMMARY_COLUMNS
+
+    columns = sum(SUMMARY_COLUMNS.values()) + 3 * len(scenario.estimators)
+    if realism.has_realism(scenario):
+        columns += 7 + (6 if scenario.events else 0)
+    return columns
+
+
+def _chunk_log_problem(sweep: SweepFile, flights: int, per_flight_values: int) -> str | None:
+    """A chunk is one batch whose log is held in memory for all its flights at once: bounded as
+    a single flight's log is (schema.MAX_LOG_BYTES)."""
+    per_chunk = min(sweep.chunk_size, flights)
+    size = per_chunk * per_flight_values * 8
+    if size <= MAX_LOG_BYTES:
+        return None
+    fits = max(1, MAX_LOG_BYTES // max(1, per_flight_values * 8))
+    return (f"chunk_size: a chunk of {per_chunk:,} flights would log {per_chunk:,} x {per_flight_values:,} numbers = "
+            f"{size / 1e6:,.0f} MB at once, above the {MAX_LOG_BYTES / 1e6:g} MB a batch may log; lower chunk_size to "
+            f"at most {fits:,} (or logging.rate_hz, or the duration)")
+
+
+def expand(sweep: SweepFile, path: Path) -> ExpandedSweep:
+    base = _base(sweep, path)
 
     grid = sweep.grid
     combos = [dict(zip(grid, values)) for values in itertools.product(*grid.values())] or [{}]
@@ -310,7 +339,135 @@ def expand(sweep: SweepFile, path: Path) -> ExpandedSweep:
                 raise ScenarioError(f"{exc} (parameters {short(params)})") from None
             flights.append(flight)
             parameters.append(params)
+    largest = max(s.log_samples * _batch_log_columns(s) for s in scenarios)
+    problem = _chunk_log_problem(sweep, len(scenarios), largest)
+    if problem is not None:
+        raise ScenarioError(problem)
     return ExpandedSweep(sweep, sweep.name or path.stem, flights, scenarios, parameters)
+
+
+def _params(sweep: SweepFile):
+    """Each flight's varied values, in flight order, generated as needed (the draws are made
+    again for each grid combination from the file's seed: the same values as expand's)."""
+    grid = sweep.grid
+    for values in itertools.product(*grid.values()):
+        combo = dict(zip(grid, values))
+        if sweep.random is None:
+            yield combo
+            continue
+        rng = np.random.default_rng(sweep.random.seed)
+        vary = sweep.random.vary
+        for _ in range(sweep.random.count):
+            yield {**combo, **{k: _draw(spec, rng) for k, spec in vary.items()}}
+
+
+def _with_path(raw: dict, dotted: str, value: Any) -> None:
+    """``_set_path`` on a flight that shares its untouched sections with the base: each section
+    on the way is copied before it is changed."""
+    node = raw
+    parts = dotted.split(".")
+    for part in parts[:-1]:
+        child = node.get(part, {})
+        if not isinstance(child, dict):  # (None included, as in _set_path)
+            raise ScenarioError(f"{dotted}: {part!r} is not a section")
+        child = dict(child)
+        node[part] = child
+        node = child
+    node[parts[-1]] = value
+
+
+def _with_records(raw: dict, record: Any, varied: set[tuple[str, ...]], prefix: tuple[str, ...] = ()) -> dict:
+    """``raw`` with every section that no varied key reaches replaced by the record the base's
+    validation built for it (records are accepted as they are: revalidate_instances="never"),
+    so that a flight validates only the sections its varied values are in, and their parents."""
+    out = dict(raw)
+    for key, value in raw.items():
+        here = (*prefix, key)
+        built = getattr(record, key, None) if isinstance(key, str) else None
+        reached = any(v[:len(here)] == here for v in varied)
+        if reached:
+            if isinstance(value, dict) and dataclasses.is_dataclass(built):
+                out[key] = _with_records(value, built, varied, here)
+            continue
+        if _is_built(built):
+            out[key] = built
+    if getattr(type(record), "USED_BY", None) is None:  # (where key presence matters, absent stays absent)
+        for key in type(record).__pydantic_fields__:
+            here = (*prefix, key)
+            if key not in out and _is_built(getattr(record, key)) and not any(v[:len(here)] == here for v in varied):
+                out[key] = getattr(record, key)  # the default the base got: not built again per flight
+    return out
+
+
+def _is_built(value: Any) -> bool:
+    return dataclasses.is_dataclass(value) or (isinstance(value, tuple) and bool(value)
+                                               and all(dataclasses.is_dataclass(v) for v in value))
+
+
+def validate_sweep(path: str | Path) -> tuple[str, int]:
+    """What ``quadadapt sweep`` checks before it flies (every flight validated, then the batch
+    rules of :meth:`quadadapt.campaign.sweep.Sweep.check_batchable`), with the same first error,
+    without holding the flights: each is built, validated and dropped, with the sections no
+    varied key touches validated once (a section's validation reads only the section; the
+    scenario's cross-field checks still run for every flight). Returns (name, flights)."""
+    from quadadapt.sim.batch import _PER_FLIGHT, _first_difference, _shared_part
+
+    path = Path(path)
+    raw_file = read_yaml(path, "sweep")
+    parsed = parse_sweep_file({} if raw_file is None else raw_file, str(path))
+    try:
+        base = _base(parsed, path)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{path}: {exc}") from None
+    keys = list(parsed.grid) + (list(parsed.random.vary) if parsed.random is not None else [])
+    touched = [k for k in Scenario.__pydantic_fields__ if k in {key.split(".")[0] for key in keys}]
+    try:  # the base's sections, validated once (no cache if the base alone is invalid: exact either way)
+        reference = parse_scenario({**base, "name": f"{base['name']}-00000"}, source="base")
+        template = _with_records(base, reference, {tuple(k.split(".")) for k in keys})
+    except ScenarioError:
+        template = base
+    total, chunk = parsed.flight_count, parsed.chunk_size
+    # Keys at or under a per-flight path change nothing a batch shares (a record's fields are
+    # what it was given): then no flight can differ from its chunk's first in a shared field.
+    shared_varies = any(not any(tuple(k.split("."))[:len(p)] == p for p in _PER_FLIGHT) for k in keys)
+    batch_error: str | None = None
+    first_plain: Any = None
+    chunk_diff = chunk_products = None
+    largest = 0
+    for index, params in enumerate(_params(parsed)):
+        flight = dict(template)
+        try:
+            for key, value in params.items():
+                _with_path(flight, key, value)
+        except ScenarioError as exc:
+            raise ScenarioError(f"{path}: {exc}") from None
+        flight["name"] = f"{base['name']}-{index:05d}"
+        try:
+            scenario = parse_scenario(flight, source=f"flight {index}")
+        except ScenarioError as exc:
+            raise ScenarioError(f"{path}: {exc} (parameters {short(params)})") from None
+        largest = max(largest, scenario.log_samples * _batch_log_columns(scenario))
+        if batch_error is not None:
+            continue
+        j = index % chunk
+        # Only the touched sections can differ between flights (the others are one record).
+        plain = _shared_part({k: to_plain(getattr(scenario, k)) for k in touched}) if shared_varies else None
+        if j == 0:
+            first_plain, chunk_diff, chunk_products = plain, None, None
+        elif chunk_diff is None and plain != first_plain:
+            field = _first_difference(first_plain, plain)
+            chunk_diff = f"sweep: flight {j} differs from flight 0 in {field}, which one batch must share"
+        p = scenario.vehicle.perturbation
+        if chunk_products is None and (any(p.products_kg_m2) or any(p.com_offset_m)):
+            chunk_products = f"sweep: flight {index}: products of inertia and CoM offsets are not batched; fly it alone"
+        if j == chunk - 1 or index == total - 1:
+            batch_error = chunk_diff or chunk_products
+    problem = _chunk_log_problem(parsed, total, largest)
+    if problem is not None:
+        raise ScenarioError(f"{path}: {problem}")
+    if batch_error is not None:
+        raise ScenarioError(f"{path}: {batch_error}")
+    return parsed.name or path.stem, total
 
 
 def is_sweep_file(path: str | Path) -> bool:
