@@ -276,13 +276,13 @@ def event_vehicle_problem(scenario: Any) -> tuple[str, str] | None:
     (quadadapt.events.plant), and the body after each must be one the model handles (mass and
     principal moments within the schema's bounds, the triangle inequalities), so that a flight
     never finds out mid-air."""
+    if not any(e.type in ("payload", "inertia_step") for e in scenario.events):
+        return None
     from quadadapt.config.schema import INERTIA, MASS, MIN_INERTIA_KG_M2, MIN_MASS_KG
     from quadadapt.errors import ParameterError
     from quadadapt.events import plant as event_plant
     from quadadapt.plant.vehicle import check_inertia_tensor
 
-    if not any(e.type in ("payload", "inertia_step") for e in scenario.events):
-        return None
     nominal, perturbation = scenario.nominal(), scenario.perturbation()
     props = event_plant.MassProperties(float(perturbation.mass(nominal)), np.array(perturbation.com_offset_m, dtype=float),
                                        np.array(perturbation.inertia_tensor(nominal), dtype=float))

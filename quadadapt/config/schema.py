@@ -83,6 +83,13 @@ def _check_diagonal(diag: tuple[float, float, float], key: str) -> None:
         check_inertia_tensor(np.diag(np.array(diag, dtype=float)), key)
 
 
+@functools.lru_cache(maxsize=1)
+def _recorder_columns() -> int:
+    from quadadapt.sim.recorder import LOG_COLUMNS
+
+    return sum(LOG_COLUMNS.values())
+
+
 @functools.lru_cache(maxsize=256)
 def _rotor_params(section: "RotorsSection") -> RotorParams:
     return RotorParams(**to_plain(section))
@@ -729,9 +736,7 @@ class Scenario(_Record):
     def log_columns(self) -> int:
         """Numbers per logged sample of a single flight (sim/recorder.py's columns, the paper's
         Lyapunov function, 3 per shadow estimator, the realism columns of sim/plant_io.py)."""
-        from quadadapt.sim.recorder import LOG_COLUMNS
-
-        columns = sum(LOG_COLUMNS.values()) + 1 + 3 * len(self.estimators)
+        columns = _recorder_columns() + 1 + 3 * len(self.estimators)
         if realism.has_realism(self):
             columns += 7  # true mass, inertia and CoM
             if self.sensors.type != "identity":

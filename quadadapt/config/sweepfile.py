@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import functools
 import itertools
 import math
 import numbers
@@ -223,16 +224,25 @@ def _merge(base: dict, extra: dict) -> dict:
 def _draw(spec: dict, rng: np.random.Generator) -> Any:
     """One draw; the sequence of generator calls is the one sweeps have always made, so a sweep
     file gives the same flights as before."""
+    return _drawer(spec)(rng)
+
+
+def _drawer(spec: dict) -> Any:
+    """``rng -> value`` for one distribution, its bounds converted once (validate draws for
+    every flight of a sweep; the generator calls are :func:`_draw`'s)."""
     (kind, params), = spec.items()
     if kind == "choice":
-        return copy.deepcopy(params[int(rng.integers(len(params)))])
+        return lambda rng: copy.deepcopy(params[int(rng.integers(len(params)))])
     if kind == "integers":
         low, high = np.asarray(params["low"], dtype=np.int64), np.asarray(params["high"], dtype=np.int64)
-        value = np.asarray(rng.integers(low, high + 1))
-        return value.tolist() if value.ndim else int(value)
+        top = high + 1
+        if low.ndim:
+            return lambda rng: np.asarray(rng.integers(low, top)).tolist()
+        return lambda rng: int(np.asarray(rng.integers(low, top)))
     low, high = np.asarray(params["low"], dtype=float), np.asarray(params["high"], dtype=float)
-    value = np.asarray(rng.uniform(low, high))
-    return value.tolist() if value.ndim else float(value)
+    if low.ndim:
+        return lambda rng: np.asarray(rng.uniform(low, high)).tolist()
+    return lambda rng: float(np.asarray(rng.uniform(low, high)))
 
 
 def parse_sweep_file(raw: Any, source: str = "sweep") -> SweepFile:
@@ -288,11 +298,16 @@ def _base(sweep: SweepFile, path: Path) -> dict:
     return _merge(base, sweep.overrides)
 
 
-def _batch_log_columns(scenario: Scenario) -> int:
-    """Numbers per logged sample and flight of a batch (sim/batch.py: what summaries need)."""
+@functools.lru_cache(maxsize=1)
+def _summary_columns() -> int:
     from quadadapt.sim.batch import SUMMARY_COLUMNS
 
-    columns = sum(SUMMARY_COLUMNS.values()) + 3 * len(scenario.estimators)
+    return sum(SUMMARY_COLUMNS.values())
+
+
+def _batch_log_columns(scenario: Scenario) -> int:
+    """Numbers per logged sample and flight of a batch (sim/batch.py: what summaries need)."""
+    columns = _summary_columns() + 3 * len(scenario.estimators)
     if realism.has_realism(scenario):
         columns += 7 + (6 if scenario.events else 0)
     return columns
@@ -356,9 +371,9 @@ def _params(sweep: SweepFile):
             yield combo
             continue
         rng = np.random.default_rng(sweep.random.seed)
-        vary = sweep.random.vary
+        drawers = [(k, _drawer(spec)) for k, spec in sweep.random.vary.items()]
         for _ in range(sweep.random.count):
-            yield {**combo, **{k: _draw(spec, rng) for k, spec in vary.items()}}
+            yield {**combo, **{k: draw(rng) for k, draw in drawers}}
 
 
 def _with_path(raw: dict, dotted: str, value: Any) -> None:
