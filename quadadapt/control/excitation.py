@@ -82,10 +82,10 @@ def _evaluate(amp, freq, phase, yaw_amp, yaw_period, t, mass_kg, drag_kt, g, ine
     return feasible, float(np.linalg.eigvalsh(info)[0]), float(np.max(tilt)), (float(np.min(thrust)), float(np.max(thrust)))
 
 
-# The search's cost is candidates × time samples evaluations of the flatness map above (about
-# 1 µs each on one core); the scenario refuses settings above this bound before anything flies,
-# so that the design at its largest takes a few seconds (the default, 400 × 1001, is 10× below).
-MAX_DESIGN_EVALUATIONS = 4_000_000
+# The search's cost is candidates × time samples evaluations of the flatness map above (1-3 µs
+# each on one core: 1.5-3 s at this bound, measured on a loaded 2-core machine); the scenario
+# refuses settings above it before anything flies (the default, 400 × 1001, is 2.5× below).
+MAX_DESIGN_EVALUATIONS = 1_000_000
 
 
 def time_samples(horizon_s: float) -> int:
