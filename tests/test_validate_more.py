@@ -292,3 +292,12 @@ def test_a_chunk_whose_log_exceeds_the_bound_is_refused(tmp_path):
     path = tmp_path / "sweep.yaml"
     path.write_text(SWEEPS["chunk_log"])
     assert _lazy_check(path).startswith(f"error: {path}: chunk_size: a chunk of 1,000 flights would log")
+
+
+def test_an_event_in_the_unflown_end_of_the_duration_is_refused(tmp_path, capsys):
+    """0.3004 s at 1 kHz flies 300 periods (0.3 s): an event at 0.3002 s would never happen."""
+    raw = _short(simulation={**IDENTIFY["simulation"], "duration_s": 0.3004}, events=[{"type": "rotor_loss", "t_s": 0.3002}])
+    _refused(raw, "events[0].t_s: 0.3002 s is after the last control period the flight flies", tmp_path, capsys)
+    raw["events"][0]["t_s"] = 0.2999
+    summary = run_scenario(parse_scenario(raw), tmp_path / "run")
+    assert [e["type"] for e in summary["events"]] == ["rotor_loss"]

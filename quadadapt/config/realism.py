@@ -267,6 +267,13 @@ def realism_problem(scenario: Any) -> tuple[str, str] | None:
             return (f"events[{i}].type", "a gyro bias step needs sensors: {type: realistic} with the gyro enabled")
         if e.t_s >= scenario.simulation.duration_s:
             return (f"events[{i}].t_s", f"{e.t_s:g} s is not inside the flight (duration {scenario.simulation.duration_s:g} s)")
+        # The flight flies whole control periods: an event in the last, unflown fraction of
+        # duration_s would never be applied (sim/plant_io.py applies those due before a period's end).
+        dt = scenario.control_dt_s
+        periods = int(round(scenario.simulation.duration_s / dt))
+        if e.t_s >= (periods - 1e-9) * dt:
+            return (f"events[{i}].t_s", f"{e.t_s:g} s is after the last control period the flight flies ({periods:,} periods "
+                                        f"of {dt:g} s end at {periods * dt:g} s; duration {scenario.simulation.duration_s:g} s)")
     return event_vehicle_problem(scenario)
 
 
