@@ -11,6 +11,7 @@ away from overflow, underflow and values MuJoCo would reject only at run time.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, Optional
@@ -33,11 +34,18 @@ _TABLE1 = VehicleParams()
 # initial values (the nominal, wrong inertia by default). fixed-true: frozen at the true values
 # read from the compiled model (the best this controller structure can do with known inertia).
 VARIANTS = ("adaptive", "fixed-nominal", "fixed-true")
+# The name of the controller section's own law in the control role (controller.estimator's
+# default); no shadow estimator may take it.
+CONTROL_ROLE = "paper"
 
 # ---------------------------------------------------------------------------- bounds (README table)
 MASS = dict(gt=0, le=1e3, at_least=(1e-3, "lighter vehicles are outside what the model and MuJoCo handle"))  # kg
 INERTIA = dict(gt=0, le=1e3, at_least=(1e-7, "smaller moments are outside what the model and MuJoCo handle"))  # kg·m²
 MIN_MASS_KG, MIN_INERTIA_KG_M2 = 1e-3, 1e-7
+# The flight's log (samples x columns x 8 bytes) is held in memory, written to flight.npz and
+# sent to the recording: a flight uses about 150 MB plus four times its log, so this bound keeps
+# a flight near 1 GB (the shipped scenarios log 2 MB or less).
+MAX_LOG_BYTES = 200_000_000
 SCALE = dict(ge=1e-3, le=1e3)  # factors on nominal values
 LENGTH = dict(ge=-1e4, le=1e4)  # m, positions and amplitudes
 ANGLE = dict(ge=-1e3, le=1e3)  # rad
@@ -61,7 +69,40 @@ class _Record:
         return check_used_by_values(self)
 
 
+def _surely_physical(diag: tuple[float, float, float]) -> bool:
+    """A diagonal tensor that plant.vehicle.check_inertia_tensor certainly accepts (positive, the
+    triangle inequalities with a margin), in plain floats: the check itself costs ~25 µs of
+    numpy, paid for every flight of a sweep. False means only "ask the check", which words the error."""
+    a, b, c = diag
+    margin = 1.0 + 1e-9
+    return a > 0 and b > 0 and c > 0 and b + c >= a * margin and c + a >= b * margin and a + b >= c * margin
+
+
+def _check_diagonal(diag: tuple[float, float, float], key: str) -> None:
+    if not _surely_physical(diag):
+        check_inertia_tensor(np.diag(np.array(diag, dtype=float)), key)
+
+
+@functools.lru_cache(maxsize=1)
+def _recorder_columns() -> int:
+    from quadadapt.sim.recorder import LOG_COLUMNS
+
+    return sum(LOG_COLUMNS.values())
+
+
+@functools.lru_cache(maxsize=256)
+def _rotor_params(section: "RotorsSection") -> RotorParams:
+    return RotorParams(**to_plain(section))
+
+
+@functools.lru_cache(maxsize=256)
+def _vehicle_params(section: "NominalSection") -> VehicleParams:
+    return VehicleParams(**to_plain(section))
+
+
 def _ok_inertia(tensor: np.ndarray, key: str) -> None:
+    if np.count_nonzero(tensor - np.diag(np.diag(tensor))) == 0 and _surely_physical(tuple(np.diag(tensor))):
+        return
     try:
         check_inertia_tensor(tensor, key)
     except ParameterError as exc:
@@ -83,7 +124,8 @@ class NominalSection(_Record):
 
     @model_validator(mode="after")
     def _physical(self) -> NominalSection:
-        _ok_inertia(np.diag(self.inertia_kg_m2), "inertia_kg_m2")
+        if not _surely_physical(self.inertia_kg_m2):
+            _ok_inertia(np.diag(self.inertia_kg_m2), "inertia_kg_m2")
         return self
 
 
@@ -190,7 +232,7 @@ class ControllerSection(_Record):
     projection: Section(ProjectionSection) = dataclasses.field(default_factory=ProjectionSection)
     robust: Section(RobustSection) = dataclasses.field(default_factory=RobustSection)
     # Which estimator feeds the control law: "paper" (the law configured by this section) or the
-    # name of an entry of the top-level estimators: list.
+    # name of an entry of the top-level estimators: list (the only way to choose the control role).
     estimator: SafeName = "paper"
 
 
@@ -374,6 +416,25 @@ class RLSEstimatorSection(_RegressionOptions):
     reset_min_eig: Num(gt=0, le=1e12) | None = None
     row_std_nm: Num(gt=0, le=1e3) = 1e-3
 
+    @model_validator(mode="after")
+    def _covariance_limits(self) -> RLSEstimatorSection:
+        # In scaled units P starts at the identity (estimators/rls.py); the limits are applied
+        # before the reset test, so a floor the limited P can never reach resets it at every point.
+        floor, p = self.reset_min_eig, 3 * (1 + self.products + self.bias)
+        if floor is None:
+            return self
+        if self.cov_eig_max is not None and floor >= self.cov_eig_max:
+            raise fail(f"the reset floor {floor:g} is not below the eigenvalue ceiling cov_eig_max {self.cov_eig_max:g}, so "
+                       "P would be reset at every point; give reset_min_eig < cov_eig_max", "reset_min_eig")
+        if self.cov_trace_max is not None and floor * p >= self.cov_trace_max:
+            raise fail(f"the reset floor {floor:g} is not below cov_trace_max / {p} parameters = {self.cov_trace_max / p:g} "
+                       "(the largest smallest eigenvalue a P of that trace has), so P would be reset at every point; "
+                       "lower reset_min_eig or raise cov_trace_max", "reset_min_eig")
+        if floor >= 1.0 and self.forgetting_time_s is None:
+            raise fail(f"{floor:g} is not below 1: without forgetting P only shrinks from its start P0 = I (scaled units), "
+                       "so a floor at or above 1 resets it at every point; give a value below 1", "reset_min_eig")
+        return self
+
 
 @record
 class IVEstimatorSection(RLSEstimatorSection):
@@ -382,6 +443,13 @@ class IVEstimatorSection(RLSEstimatorSection):
     type: Literal["iv"] = "iv"
     name: SafeName = "iv"
     instrument_delay_windows: Int(ge=1, le=100) = 1
+
+    @model_validator(mode="after")
+    def _window_form(self) -> IVEstimatorSection:
+        if self.form != "window":
+            raise fail(f"the IV estimator needs form 'window' (its instrument is an earlier, disjoint window's regressor), "
+                       f"got {self.form!r}", "form")
+        return self
 
 
 @record
@@ -452,10 +520,16 @@ MAX_ESTIMATORS = 32
 
 
 def _unique_names(estimators: tuple) -> tuple:
+    """Names are unique across the control role and the shadows: a shadow named like the control
+    role would be taken for it (and its estimates reported as the controller's)."""
     if len(estimators) > MAX_ESTIMATORS:
         raise fail(f"at most {MAX_ESTIMATORS} shadow estimators, got {len(estimators)}")
     seen: dict[str, int] = {}
     for i, e in enumerate(estimators):
+        if e.name == CONTROL_ROLE:
+            raise fail(f"{CONTROL_ROLE!r} is the control role's name (the controller section's law), so a shadow may not "
+                       f"take it; give this one another name (e.g. name: {e.type}-shadow), and choose what steers with "
+                       "controller.estimator", f"[{i}].name")
         if e.name in seen:
             raise fail(f"{e.name!r} is already the name of estimators[{seen[e.name]}]; give each a unique name", f"[{i}].name")
         seen[e.name] = i
@@ -498,20 +572,20 @@ class Scenario(_Record):
 
     @model_validator(mode="after")
     def _cross_field(self) -> Scenario:
-        problem = self._problem() or realism.realism_problem(self)
+        problem = self._problem() or realism.realism_problem(self) or self._excitation_problem()
         if problem is not None:
             raise fail(problem[1], problem[0])
         return self
 
     # ------------------------------------------------------------------ domain objects
     def nominal(self) -> VehicleParams:
-        return VehicleParams(**to_plain(self.vehicle.nominal))
+        return _vehicle_params(self.vehicle.nominal)  # frozen records: one VehicleParams per distinct section
 
     def perturbation(self) -> Perturbation:
         return Perturbation(**to_plain(self.vehicle.perturbation))
 
     def rotor_params(self) -> RotorParams:
-        return RotorParams(**to_plain(self.rotors))
+        return _rotor_params(self.rotors)
 
     def trajectory_fn(self) -> Trajectory:
         t = self.trajectory
@@ -537,7 +611,7 @@ class Scenario(_Record):
                                      tuple(nominal.inertia_kg_m2), nominal.arm_length_m, nominal.yaw_coeff_m, f_max,
                                      t.candidates, t.design_seed)
         except ValueError as exc:
-            raise ScenarioError(str(exc)) from None
+            raise ScenarioError(f"trajectory: {exc}") from None
 
     @property
     def control_dt_s(self) -> float:
@@ -586,10 +660,10 @@ class Scenario(_Record):
         sim = self.simulation
         chosen = self.controller.estimator
         names = [e.name for e in self.estimators]
-        if chosen != "paper" and chosen not in names:
-            known = ", ".join(["paper", *names])
-            return ("controller.estimator", f"no estimator named {chosen!r}; known: {known} (paper: this section's law)")
-        if chosen != "paper" and self.controller.variant != "adaptive":
+        if chosen != CONTROL_ROLE and chosen not in names:
+            known = ", ".join([CONTROL_ROLE, *names])
+            return ("controller.estimator", f"no estimator named {chosen!r}; known: {known} ({CONTROL_ROLE}: this section's law)")
+        if chosen != CONTROL_ROLE and self.controller.variant != "adaptive":
             return ("controller.estimator", f"the {self.controller.variant} baseline freezes the paper's law; "
                                             "it takes estimator: paper")
         steps = sim.timestep_s * self.steps_per_control
@@ -605,27 +679,105 @@ class Scenario(_Record):
         mass = p.mass_kg if p.mass_kg is not None else nominal.mass_kg * p.mass_scale
         if mass < MIN_MASS_KG:
             return ("vehicle.perturbation.mass_scale", f"the true mass {mass:.3g} kg is below {MIN_MASS_KG:g} kg")
-        diag = np.array(p.inertia_kg_m2) if p.inertia_kg_m2 is not None else np.array(nominal.inertia_kg_m2) * np.array(p.inertia_scale)
+        # Plain floats (the same IEEE operations numpy would do): this runs for every flight of a sweep.
+        diag = tuple(p.inertia_kg_m2) if p.inertia_kg_m2 is not None else tuple(
+            n * k for n, k in zip(nominal.inertia_kg_m2, p.inertia_scale))
         key = "vehicle.perturbation." + ("inertia_kg_m2" if p.inertia_kg_m2 is not None else "inertia_scale")
-        if np.min(diag) < MIN_INERTIA_KG_M2:
-            return (key, f"the true inertia {np.round(diag, 10).tolist()} kg·m² has a moment below {MIN_INERTIA_KG_M2:g} kg·m²")
+        if min(diag) < MIN_INERTIA_KG_M2:
+            return (key, f"the true inertia {np.round(np.array(diag), 10).tolist()} kg·m² has a moment below {MIN_INERTIA_KG_M2:g} kg·m²")
         try:
-            check_inertia_tensor(np.diag(diag), key)
-            tensor = self.perturbation().inertia_tensor(self.nominal())
-            check_inertia_tensor(tensor, "vehicle.perturbation.products_kg_m2")
-            self.rotor_params()
+            _check_diagonal(diag, key)
+            if any(p.products_kg_m2):  # (without products the tensor is the diagonal just checked)
+                ixy, ixz, iyz = p.products_kg_m2
+                # The tensor Perturbation.inertia_tensor builds.
+                tensor = np.array([[diag[0], ixy, ixz], [ixy, diag[1], iyz], [ixz, iyz, diag[2]]])
+                check_inertia_tensor(tensor, "vehicle.perturbation.products_kg_m2")
+            _rotor_params(self.rotors)
         except ParameterError as exc:
             path, _, message = str(exc).partition(": ")
             return (path, message)
         # Forward-Euler stability of the discrete rate loop: e ← (1 − α·Δt·Î/I)·e (SPEC §4.4).
-        _, w2 = self.initial_estimates()
-        true_diag = np.diag(tensor)
-        loop_gain = float(np.max(self.controller.alpha * self.control_dt_s * w2 / true_diag))
+        est = self.controller.initial_estimate.inertia_kg_m2
+        w2 = tuple(est) if est is not None else tuple(nominal.inertia_kg_m2)
+        gain = self.controller.alpha * self.control_dt_s
+        loop_gain = max(gain * w / d for w, d in zip(w2, diag))
         if loop_gain >= 2.0:
-            need_hz = self.controller.alpha * float(np.max(w2 / true_diag)) / 2.0
+            need_hz = self.controller.alpha * max(w / d for w, d in zip(w2, diag)) / 2.0
             return ("controller.alpha",
                     f"α·Δt·Î/I = {loop_gain:.3g} >= 2: the discrete rate loop is unstable at "
                     f"{sim.control_rate_hz:g} Hz; raise simulation.control_rate_hz above {need_hz:.0f} Hz or lower alpha")
+        return self._estimator_problem() or self._log_problem()
+
+    def _estimator_problem(self) -> tuple[str, str] | None:
+        """Estimator settings that only make sense against the control period and the flight."""
+        dt = self.control_dt_s
+        for i, e in enumerate(self.estimators):
+            if e.type not in ("rls", "iv"):
+                continue
+            at = f"estimators[{i}]"
+            periods = max(1, int(round(e.window_s / dt)))  # what the regression's window form counts
+            if e.type == "iv" and periods < 2:
+                return (f"{at}.window_s", f"the IV estimator needs windows of at least two control periods "
+                                          f"({2 * dt:g} s at {self.simulation.control_rate_hz:g} Hz), got {e.window_s:g} s")
+            span = periods * dt if e.form == "window" else dt
+            what = f"one regression point ({span:g} s, the {'window' if e.form == 'window' else 'control period'})"
+            t_forget = e.forgetting_time_s
+            if t_forget is not None and t_forget < span:
+                return (f"{at}.forgetting_time_s", f"{t_forget:g} s is shorter than {what}: each point would keep only "
+                                                   f"exp(-{span / t_forget:.3g}) of the past; give at least {span:g} s")
+            duration = self.simulation.duration_s
+            if t_forget is not None and e.cov_trace_max is None and e.cov_eig_max is None and duration > 600 * t_forget:
+                return (f"{at}.forgetting_time_s", f"without cov_trace_max or cov_eig_max, forgetting grows P by e^(t/T) in "
+                                                   f"directions the flight does not excite: over {duration:g} s with T = "
+                                                   f"{t_forget:g} s it overflows; set a covariance limit or a longer "
+                                                   "forgetting_time_s")
+        return None
+
+    def log_columns(self) -> int:
+        """Numbers per logged sample of a single flight (sim/recorder.py's columns, the paper's
+        Lyapunov function, 3 per shadow estimator, the realism columns of sim/plant_io.py)."""
+        columns = _recorder_columns() + 1 + 3 * len(self.estimators)
+        if realism.has_realism(self):
+            columns += 7  # true mass, inertia and CoM
+            if self.sensors.type != "identity":
+                columns += 14 + (3 if self.sensors.gyro.enabled else 0)
+            columns += 3 if not self.wind.calm else 0
+            columns += 4 if self.actuation.delay_periods > 0 else 0
+        return columns
+
+    @property
+    def log_samples(self) -> int:
+        """Samples the flight's log holds: every controls_per_log-th of its control updates."""
+        updates = int(round(self.simulation.duration_s / self.control_dt_s))
+        return -(-updates // self.controls_per_log)
+
+    def _log_problem(self) -> tuple[str, str] | None:
+        samples, columns = self.log_samples, self.log_columns()
+        size = samples * columns * 8
+        if size <= MAX_LOG_BYTES:
+            return None
+        rate = self.logging.rate_hz * MAX_LOG_BYTES / size
+        return ("logging.rate_hz", f"the log would hold {samples:,} samples x {columns} columns = {size / 1e6:,.0f} MB "
+                                   f"(simulation.duration_s x logging.rate_hz x columns), above the {MAX_LOG_BYTES / 1e6:g} MB "
+                                   f"a flight may log; lower logging.rate_hz to at most {rate:.4g} Hz or shorten the flight")
+
+    def _excitation_problem(self) -> tuple[str, str] | None:
+        """The designed manoeuvre, found now (and cached for the flight): too costly a search, or
+        one that finds no feasible candidate, is refused here rather than before take-off."""
+        if self.trajectory.type != "excitation":
+            return None
+        from quadadapt.control.excitation import MAX_DESIGN_EVALUATIONS, time_samples
+
+        t = self.trajectory
+        if t.candidates * time_samples(t.horizon_s) > MAX_DESIGN_EVALUATIONS:
+            return ("trajectory.candidates", f"{t.candidates:,} candidates on {time_samples(t.horizon_s):,} time samples "
+                                             f"(horizon_s {t.horizon_s:g}) are {t.candidates * time_samples(t.horizon_s):,} "
+                                             f"evaluations, above the {MAX_DESIGN_EVALUATIONS:,} the design may take (a few "
+                                             "seconds); lower candidates or horizon_s")
+        try:
+            self.excitation_design()
+        except ScenarioError as exc:
+            return ("trajectory", str(exc).partition(": ")[2])
         return None
 
     def check(self, path: str = "") -> None:
