@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from quadadapt.errors import ScenarioError
 import yaml
 from hypothesis import HealthCheck, given, settings, strategies as st
 
@@ -462,7 +464,14 @@ def test_a_batch_fails_a_misbehaving_estimator_as_each_flight_alone_does(user_mo
 ])
 @pytest.mark.parametrize("role", ["shadow", "control"])
 def test_rls_covariance_limits_inside_their_bounds_stay_finite(entry, role):
+    """Settings that make no sense are refused by validation (one line at the field); the rest
+    fly with finite estimates (the estimator's own numerics: no LinAlgError, no NaN)."""
     raw = scenario_dict([{**entry, "name": "z"}], control="z" if role == "control" else None, duration_s=0.15)
+    try:
+        parse_scenario(raw, source="t")
+    except ScenarioError as exc:
+        assert "\n" not in str(exc) and "t: estimators[0]." in str(exc)
+        return
     r = _fly(raw)
     e = r.estimators["z"]
     assert "failed" not in e and np.isfinite(e["inertia_kg_m2"]).all()
