@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import textwrap
@@ -77,3 +78,17 @@ def test_failed_expectations_exit_1(tmp_path, capsys):
     )
     assert main(["run", str(path), "--out", str(tmp_path / "run")]) == 1
     assert "FAILED expectation" in capsys.readouterr().out
+
+
+def test_baselines_fly_when_a_shadow_steers_the_adaptive_flight(tmp_path, capsys):
+    """--baselines freezes the controller section's law; with controller.estimator naming a
+    shadow, the baselines must still fly (the shadow stays a shadow there)."""
+    path = tmp_path / "bl.yaml"
+    path.write_text("name: bl\nsimulation: {duration_s: 0.2}\nlogging: {rerun: false}\n"
+                    "estimators: [{type: rls, name: ls}]\ncontroller: {estimator: ls}\n")
+    code = main(["run", str(path), "--out", str(tmp_path / "bl"), "--baselines"])
+    assert code in (0, 1), capsys.readouterr().err
+    for variant in ("fixed-nominal", "fixed-true"):
+        summary = json.loads((tmp_path / f"bl-{variant}" / "summary.json").read_text())
+        assert summary["variant"] == variant and summary["control_estimator"] == "paper"
+        assert "ls" in summary["estimators"]

@@ -638,8 +638,13 @@ class Scenario(_Record):
         return parse_scenario(plain, source="Scenario")
 
     def with_variant(self, variant: str) -> Scenario:
-        """The same scenario flown by another controller variant (for baselines)."""
-        return self.replace({"controller.variant": variant})
+        """The same scenario flown by another controller variant (for baselines). A baseline
+        freezes the controller section's own law, so it steers (``estimator: paper``) whichever
+        estimator steers the adaptive flight; the shadows fly beside it as before."""
+        changes = {"controller.variant": variant}
+        if variant != "adaptive":
+            changes["controller.estimator"] = "paper"
+        return self.replace(changes)
 
     def initial_estimates(self) -> tuple[np.ndarray, np.ndarray]:
         """(Ŵ1(0), Ŵ2(0)) with defaults from the nominal vehicle (``fixed-true`` replaces them
