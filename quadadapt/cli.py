@@ -339,6 +339,11 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                 print(f"ok: {path} (sweep {sweep_name}, {flights} flights)")
                 continue
             scenario = load_scenario(path)
+            # Built as run builds it, nothing flown (milliseconds): the model compiles, and a
+            # user's estimator is imported, constructed, reset and probed behind its guard.
+            from quadadapt.sim.flight import Flight
+
+            Flight(scenario)
         except QuadadaptError as exc:
             print(f"error: {exc}", file=sys.stderr)
             worst = EXIT_BAD_INPUT

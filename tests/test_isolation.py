@@ -614,3 +614,17 @@ def test_one_flights_nan_in_a_batch_leaves_the_estimator_running_for_the_others(
     assert lost["failed"]["at_s"] >= 0.1 if "failed" in lost else np.isfinite(lost["inertia_kg_m2"]).all()
     assert "LinAlgError" not in str(lost.get("failed"))
     assert "failed" not in res[1].estimators["z"] and np.isfinite(res[1].estimators["z"]["inertia_kg_m2"]).all()
+
+
+@pytest.mark.parametrize("method,how", [("init", "raise"), ("reset", "raise"), ("inertia_kg_m2", "shape"),
+                                        ("w1", "nan")])
+def test_validate_refuses_what_run_would_refuse_before_flying(user_module, tmp_path, method, how):
+    """validate builds the flight as run does (nothing flown): a user's estimator that fails in
+    its constructor, its reset or its first answers is refused there too, in the same line."""
+    raw = scenario_dict([bad(method, how)])
+    path = tmp_path / "v.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    code_v, _, err_v = cli("validate", str(path))
+    code_r, _, err_r = cli("run", str(path), "--out", str(tmp_path / "r"))
+    assert code_r == 2 and not (tmp_path / "r").exists()
+    assert code_v == 2 and err_v == err_r and len(err_v.strip().splitlines()) == 1 and "estimators[0] (mine" in err_v
