@@ -42,6 +42,37 @@ def positive_int(text: str) -> int:
     return value
 
 
+def bounded(low: float | str, high: float | str, kind: type = float, module: str | None = None):
+    """argparse type: a finite number of ``kind`` from ``low`` to ``high``; bounds given as names
+    are read from ``module`` when an argument is given (so that parsing imports nothing heavy)."""
+    def parse(text: str):
+        import importlib
+
+        lo, hi = (getattr(importlib.import_module(module), b) if isinstance(b, str) else b for b in (low, high))
+        what = "a whole number" if kind is int else "a number"
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        if not (math.isfinite(value) and lo <= value <= hi):
+            raise argparse.ArgumentTypeError(f"expected {what} from {lo:g} to {hi:g}, got {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__
+    return parse
+
+
+def figure_formats(text: str) -> list[str]:
+    """argparse type: comma-separated figure formats (png, pdf, svg)."""
+    from quadadapt.results.figures import FORMATS
+
+    formats = list(dict.fromkeys(f.strip().lower() for f in text.split(",") if f.strip()))
+    bad = [f for f in formats if f not in FORMATS]
+    if bad or not formats:
+        raise argparse.ArgumentTypeError(f"expected formats among {', '.join(FORMATS)}, got {text!r}")
+    return formats
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # argparse's own errors: one line and exit 2
         self.exit(EXIT_BAD_INPUT, f"error: {message}\n")
@@ -133,11 +164,10 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 def _cmd_figures(args: argparse.Namespace) -> int:
     from quadadapt.results.figures import make_figures
 
-    formats = [f for f in args.format.split(",") if f]
     worst = EXIT_OK
     for run in args.runs:
         try:
-            manifest = make_figures(run, formats, args.dpi, args.include_transient)
+            manifest = make_figures(run, args.format, args.dpi, args.include_transient)
         except QuadadaptError as exc:  # one line per unreadable folder, then the others
             print(f"error: {exc}", file=sys.stderr)
             worst = EXIT_BAD_INPUT
@@ -150,30 +180,34 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 def _cmd_view(args: argparse.Namespace) -> int:
     import tempfile
 
+    from quadadapt.results.outputs import check_file_target
     from quadadapt.results.view import expand_run_dirs, load_runs, open_viewer, view_files
 
+    save = check_file_target(args.save, (".rrd",), "--save") if args.save else None
     for note in expand_run_dirs(args.runs)[1]:
         print(f"note: {note}", file=sys.stderr)
-    runs = load_runs(args.runs)
-    out = Path(args.save) if args.save else Path(tempfile.mkdtemp(prefix="quadadapt-view-")) / "comparison.rrd"
-    files = view_files(args.runs, out, args.include_transient)
-    rows = [[r.label, r.summary["scenario"], r.summary["variant"], str(r.summary.get("seed", "")), r.summary["status"],
+    errors: list[str] = []
+    runs = load_runs(args.runs, errors)
+    for message in errors:  # one line per unreadable folder; the others are shown
+        print(f"error: {message}", file=sys.stderr)
+    if not runs:
+        return EXIT_BAD_INPUT
+    out = save if save else Path(tempfile.mkdtemp(prefix="quadadapt-view-")) / "comparison.rrd"
+    files = view_files(runs, out, args.include_transient, save=save is not None)
+    rows = [[r.label, str(r.summary["scenario"]), str(r.summary["variant"]), str(r.summary.get("seed", "")), str(r.summary["status"]),
              "full log" if r.log is not None else "summary only (final estimates as markers)"] for r in runs]
     print(_table(["run", "scenario", "variant", "seed", "status", "shown"], rows))
     print("recording: " + " ".join(files))
-    if args.save:
-        return EXIT_OK
-    return open_viewer(files, serve=args.serve, keep_serving=args.keep_serving, bind=args.bind, web_port=args.web_port, grpc_port=args.port)
+    if save:
+        return EXIT_BAD_INPUT if errors else EXIT_OK
+    code = open_viewer(files, serve=args.serve, keep_serving=args.keep_serving, bind=args.bind, web_port=args.web_port, grpc_port=args.port)
+    return EXIT_BAD_INPUT if errors else code
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from quadadapt.results.replay import NoDisplay, replay
+    from quadadapt.results.replay import replay
 
-    try:
-        replay(args.run, speed=args.speed, loop=args.loop)
-    except NoDisplay as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    replay(args.run, speed=args.speed, loop=args.loop)  # NoDisplay is a QuadadaptError: one line, exit 2
     return EXIT_OK
 
 
@@ -342,6 +376,9 @@ def _cmd_schema(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+_REPLAY = "quadadapt.results.replay"  # where the bounds of replay's and video's arguments live
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="quadadapt", description="A MuJoCo testbed for adaptive quadrotor control with online inertia identification.",
                      epilog="Exit status: 0 expectations hold, 1 they do not (or a campaign has failing flights), 2 bad input, 130/143 interrupted (SIGINT/SIGTERM).")
@@ -363,8 +400,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp.set_defaults(func=_cmd_compare)
     figures = sub.add_parser("figures", help="figures (the paper's Figs. 1-8 and the inertia) from run folders, as PNG, PDF or SVG")
     figures.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders with a flight.npz (each gets a figures/ folder)")
-    figures.add_argument("--format", default="png", help="comma-separated formats among png, pdf, svg (default: png)")
-    figures.add_argument("--dpi", type=int, default=200, help="resolution of PNG output in dots per inch (default: 200)")
+    figures.add_argument("--format", type=figure_formats, default=["png"], help="comma-separated formats among png, pdf, svg (default: png)")
+    figures.add_argument("--dpi", type=bounded("MIN_DPI", "MAX_DPI", int, "quadadapt.results.figures"), default=200,
+                         help="resolution of PNG output in dots per inch, 10 to 600 (default: 200)")
     figures.add_argument("--include-transient", action="store_true", help="let the y ranges include the first 0.5 s (left out by default)")
     figures.set_defaults(func=_cmd_figures)
     view = sub.add_parser("view", help="open one run's recording, or several runs compared in one Rerun viewer")
@@ -372,24 +410,31 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--serve", action="store_true", help="serve a web viewer instead of opening the native one")
     view.add_argument("--keep-serving", action="store_true", help="leave the viewer or server running when this command ends (default: stop it)")
     view.add_argument("--bind", default="127.0.0.1", help="address the viewer's servers bind to (default: 127.0.0.1, this machine only)")
-    view.add_argument("--port", type=int, default=9876, help="gRPC port of the viewer (default: 9876)")
-    view.add_argument("--web-port", type=int, default=9090, help="HTTP port of the web viewer with --serve (default: 9090)")
+    view.add_argument("--port", type=bounded(1, 65535, int), default=9876, help="gRPC port of the viewer (default: 9876)")
+    view.add_argument("--web-port", type=bounded(1, 65535, int), default=9090, help="HTTP port of the web viewer with --serve (default: 9090)")
     view.add_argument("--include-transient", action="store_true", help="let the plots' y ranges include the first 0.5 s")
     view.add_argument("--save", metavar="FILE", help="write the comparison recording (.rrd) to FILE and open nothing")
     view.set_defaults(func=_cmd_view)
     replay = sub.add_parser("replay", help="replay a run in MuJoCo's passive viewer (needs a display)")
     replay.add_argument("run", metavar="RUN_DIR", help="run folder with model.xml and flight.npz")
-    replay.add_argument("--speed", type=float, default=1.0, help="flight seconds per wall second: 1 real time, 0.25 four times slower (default: 1)")
+    replay.add_argument("--speed", type=bounded("MIN_SPEED", "MAX_SPEED", float, _REPLAY), default=1.0,
+                        help="flight seconds per wall second, 0.001 to 1000: 1 real time, 0.25 four times slower (default: 1)")
     replay.add_argument("--loop", action="store_true", help="start again at the end until the viewer is closed")
     replay.set_defaults(func=_cmd_replay)
     video = sub.add_parser("video", help="render a run to a video through MuJoCo's offscreen renderer (headless)")
     video.add_argument("run", metavar="RUN_DIR", help="run folder with model.xml and flight.npz")
-    video.add_argument("--out", help="video file, .mp4 or .gif (default: RUN_DIR/flight.mp4)")
-    video.add_argument("--fps", type=float, default=30.0, help="frames per second of video (default: 30)")
-    video.add_argument("--speed", type=float, default=1.0, help="flight seconds per video second (default: 1, real time)")
-    video.add_argument("--width", type=int, default=640, help="frame width in pixels (default: 640)")
-    video.add_argument("--height", type=int, default=480, help="frame height in pixels (default: 480)")
-    video.add_argument("--frames", type=int, help="stop after this many frames (default: the whole flight)")
+    video.add_argument("--out", help="video file, .mp4 or .gif (also .mkv, .mov, .avi; default: RUN_DIR/flight.mp4)")
+    video.add_argument("--fps", type=bounded("MIN_FPS", "MAX_FPS", float, _REPLAY), default=30.0,
+                       help="frames per second of video, 0.1 to 240 (default: 30)")
+    video.add_argument("--speed", type=bounded("MIN_SPEED", "MAX_SPEED", float, _REPLAY), default=1.0,
+                       help="flight seconds per video second, 0.001 to 1000 (default: 1, real time)")
+    video.add_argument("--width", type=bounded("MIN_SIZE_PX", "MAX_SIZE_PX", int, _REPLAY), default=640,
+                       help="frame width in pixels, 16 to 4096 (default: 640)")
+    video.add_argument("--height", type=bounded("MIN_SIZE_PX", "MAX_SIZE_PX", int, _REPLAY), default=480,
+                       help="frame height in pixels, 16 to 4096 (default: 480)")
+    video.add_argument("--frames", type=bounded(1, "MAX_FRAMES", int, _REPLAY),
+                       help="stop after this many frames, at most 100000 (default: the whole flight; a video holds at "
+                            "most 2e10 pixels in all)")
     video.set_defaults(func=_cmd_video)
     export = sub.add_parser("export", help="the flight log as a CSV or Parquet table")
     export.add_argument("run", metavar="RUN_DIR", help="run folder with a flight.npz")

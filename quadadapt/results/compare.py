@@ -1,6 +1,7 @@
 """``quadadapt compare``: estimated against true inertia across one or many run folders.
 
-Reads only each run's ``summary.json``. The JSON form (``--format json``) is the source of the
+Reads only each run's ``summary.json`` (through :func:`run_folder.load_summary`, which checks
+every field used here). The JSON form (``--format json``) is the source of the
 table and markdown forms, and is documented in the README. Runs are listed in the order given;
 every number is taken from the summaries, so the output is as deterministic as they are.
 """
@@ -13,41 +14,31 @@ from pathlib import Path
 from typing import Any
 
 from quadadapt.errors import QuadadaptError
-from quadadapt.results.run_folder import SUMMARY
+from quadadapt.results.run_folder import SUMMARY, SUMMARY_KINDS, RunFolderError, load_summary
 
 AXES = ("Ix", "Iy", "Iz")
 
 
-MAX_SUMMARY_BYTES = 16 * 1024 * 1024
-
-
-def _load(run_dir: str | Path) -> dict[str, Any]:
-    path = Path(run_dir) / SUMMARY
-    if not path.is_file():
-        raise QuadadaptError(f"{run_dir}: not a run folder (no {SUMMARY})")
-    try:
-        if path.stat().st_size > MAX_SUMMARY_BYTES:
-            raise QuadadaptError(f"{path}: larger than {MAX_SUMMARY_BYTES // 2**20} MiB; not a summary")
-        data = json.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError:
-        raise QuadadaptError(f"{path}: not UTF-8 text") from None
-    except json.JSONDecodeError as exc:
-        raise QuadadaptError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
-    except (OSError, RecursionError) as exc:
-        raise QuadadaptError(f"{path}: cannot be read ({type(exc).__name__})") from None
-    if not isinstance(data, dict):
-        raise QuadadaptError(f"{path}: expected a JSON object, got {type(data).__name__}")
-    return data
+# The summary fields compare reads (checked by load_summary before use).
+FIELDS = ("scenario", "variant", "status", "inertia_true_kg_m2", "inertia_initial_estimate_kg_m2",
+          "inertia_final_estimate_kg_m2", "inertia_error_pct", "offline_inertia_kg_m2", "offline_inertia_error_pct",
+          "time_within_5pct_s", "time_within_2pct_s", "excitation", "excitation.not_excited",
+          "excitation.predicted_std_pct", "w1_true", "w1_final_estimate", "w1_implied_by_inertia_estimate",
+          "position_rmse_m", "rate_error_rms_rad_s", "warnings", "estimators")
+_THREE_OR_NULL = SUMMARY_KINDS["three numbers or nulls"]
 
 
 def _entry(run_dir: str) -> dict[str, Any]:
-    """One run's comparison entry; a summary with missing or mistyped fields is one error line."""
-    s = _load(run_dir)
-    try:
-        return _run_entry(run_dir, s)
-    except (KeyError, IndexError, TypeError, AttributeError) as exc:
-        what = f"missing field {exc.args[0]!r}" if isinstance(exc, KeyError) else f"malformed ({type(exc).__name__})"
-        raise QuadadaptError(f"{Path(run_dir) / SUMMARY}: not a quadadapt run summary: {what}"[:300]) from None
+    """One run's comparison entry; an unreadable folder or a summary with missing or mistyped
+    fields is one error line."""
+    s = load_summary(run_dir, FIELDS)
+    for name, e in (s.get("estimators") or {}).items():
+        bad = [k for k in ("error_pct", "time_within_2pct_s") if isinstance(e, dict) and e.get(k) is not None
+               and not _THREE_OR_NULL(e.get(k))]
+        if not isinstance(e, dict) or bad or not isinstance(e.get("role"), (str, type(None))):
+            what = f"{bad[0]!r} should be three numbers or nulls" if bad else "should be an object with a text role"
+            raise RunFolderError(f"{Path(run_dir) / SUMMARY}: not a quadadapt run summary: estimator {str(name)[:40]!r} {what}")
+    return _run_entry(run_dir, s)
 
 
 def _run_entry(run_dir: str, s: dict[str, Any]) -> dict[str, Any]:

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from quadadapt.errors import QuadadaptError
-from quadadapt.results.run_folder import LOG, load_log
+from quadadapt.results.outputs import atomic_path, check_file_target
+from quadadapt.results.run_folder import load_log
 
 SUFFIXES = {
     "quat_wxyz": ("w", "x", "y", "z"),
@@ -50,29 +51,35 @@ def flat_columns(log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return out
 
 
+CSV_CHUNK_ROWS = 4096  # rows converted at a time: a CSV is written without a second copy of the log
+
+
 def export_log(run_dir: str | Path, fmt: str = "csv", out: str | Path | None = None, with_shape: bool = False):
     """Write the run's log as ``flight.csv`` or ``flight.parquet`` (in the run folder unless
-    ``out`` is given); returns the path (and the number of rows and columns with ``with_shape``)."""
-    run = Path(run_dir)
-    if not (run / LOG).is_file():
-        raise QuadadaptError(f"{run}: no {LOG} to export (a sweep flight keeps only its summary; its row is in results.csv)")
+    ``out`` is given); returns the path (and the number of rows and columns with ``with_shape``).
+    The target is checked first (:func:`outputs.check_file_target`: the format's suffix, not a
+    folder) and written atomically: it is the old file or the complete new one."""
     if fmt not in ("csv", "parquet"):
         raise QuadadaptError(f"export: unknown format {fmt!r} (csv or parquet)")
-    columns = flat_columns(load_log(run))
-    path = Path(out) if out else run / f"flight.{fmt}"
+    run = Path(run_dir)
+    path = check_file_target(out if out else run / f"flight.{fmt}", (f".{fmt}",), "--out" if out else "export")
     if fmt == "parquet":
         try:
             import pyarrow as pa
             import pyarrow.parquet as pq
         except ImportError:
             raise QuadadaptError("export: parquet needs pyarrow; pip install -e '.[parquet]' (or use --format csv)") from None
-        pq.write_table(pa.table({k: pa.array(v) for k, v in columns.items()}), path)
-        return (path, len(columns["t_s"]), len(columns)) if with_shape else path
+    columns = flat_columns(load_log(run))
     names = list(columns)
-    data = np.column_stack([columns[n].astype(float) for n in names])
-    with open(path, "w", newline="") as f:
-        writer = csv.writer(f)
-        writer.writerow(names)
-        for row in data:
-            writer.writerow([repr(float(x)) for x in row])
-    return (path, len(data), len(names)) if with_shape else path
+    rows = len(columns["t_s"])
+    with atomic_path(path) as tmp:
+        if fmt == "parquet":
+            pq.write_table(pa.table({k: pa.array(v) for k, v in columns.items()}), tmp)
+        else:
+            with open(tmp, "w", newline="") as f:
+                writer = csv.writer(f)
+                writer.writerow(names)
+                for start in range(0, rows, CSV_CHUNK_ROWS):
+                    block = np.column_stack([columns[n][start:start + CSV_CHUNK_ROWS].astype(float) for n in names])
+                    writer.writerows([repr(float(x)) for x in row] for row in block)
+    return (path, rows, len(names)) if with_shape else path

@@ -14,15 +14,16 @@ outside the axes; constrained layout; no offset notation; y ranges on the steady
 from __future__ import annotations
 
 import json
-import zipfile
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from quadadapt.errors import QuadadaptError
+from quadadapt.errors import OutputError, QuadadaptError
 from quadadapt.results import style
-from quadadapt.results.run_folder import SUMMARY, load_log
+from quadadapt.results.outputs import atomic_path, check_folder_target, mark_folder, write_text_atomic
+from quadadapt.results.run_folder import load_log, load_summary
 
 AXES_XYZ = ("x", "y", "z")
 FORMATS = ("png", "pdf", "svg")
@@ -57,9 +58,10 @@ def _legend_outside(ax) -> None:
 
 def _steady(ax, t, series, include_transient: bool, references=None) -> None:
     y = style.steady_range(t, series, include_transient, whole=references)
-    if y is not None:
+    if y is not None and all(np.isfinite(y)):
         ax.set_ylim(*y)
-    ax.set_xlim(float(t[0]), float(t[-1])) if len(t) > 1 else None
+    if len(t) > 1 and t[-1] > t[0]:
+        ax.set_xlim(float(t[0]), float(t[-1]))
 
 
 def _three(plt, t, actual, desired, labels, unit, title, include_transient, desired_label="desired", desired_is_reference=True,
@@ -81,29 +83,46 @@ def _three(plt, t, actual, desired, labels, unit, title, include_transient, desi
     return fig
 
 
-def build_figures(run_dir: str | Path, include_transient: bool = False) -> dict[str, Any]:
-    """Every figure of a run folder, as matplotlib figures (not saved)."""
-    run = Path(run_dir)
-    if not (run / SUMMARY).is_file():
-        raise QuadadaptError(f"{run_dir}: not a run folder (no {SUMMARY})")
-    if not (run / "flight.npz").is_file():
-        raise QuadadaptError(f"{run_dir}: no flight.npz (a sweep flight keeps only its summary; fly it with --full-logs)")
+# What the figures read: the summary's fields and the log's columns (checked before drawing).
+SUMMARY_FIELDS = ("inertia_true_kg_m2", "w1_true", "offline_inertia_kg_m2", "status", "diverged_at_s")
+LOG_COLUMNS = ("t_s", "nu_rad_s", "nu_d_rad_s", "euler_rad", "eta_d_filtered_rad", "pos_m", "pos_d_m", "w1_hat",
+               "w2_hat_kg_m2", "tau_cmd_nm", "wrench_achieved", "e_rad_s")
+MIN_DPI, MAX_DPI = 10, 600  # 600 dpi is print resolution: a 7 in figure is 4200 px wide (about 60 MB to draw)
+
+
+def read_run(run_dir: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The summary and log of a run folder, as the figures need them (one error line otherwise)."""
+    summary = load_summary(run_dir, SUMMARY_FIELDS)
+    log = load_log(run_dir, require=LOG_COLUMNS, columns=LOG_COLUMNS, min_samples=2)
+    return summary, log
+
+
+def build_figures(run_dir: str | Path, include_transient: bool = False,
+                  data: tuple[dict[str, Any], dict[str, np.ndarray]] | None = None) -> dict[str, Any]:
+    """Every figure of a run folder, as matplotlib figures (not saved). A flight that diverged
+    is drawn as far as it flew; a value the summary leaves undefined (null) is left out."""
+    summary, log = data if data is not None else read_run(run_dir)
     plt = _pyplot()
     plt.rcParams.update(RC)
-    try:
-        summary = json.loads((run / SUMMARY).read_bytes().decode("utf-8"))
-        log = load_log(run)
-        if not isinstance(summary, dict) or len(log.get("t_s", ())) < 2:
-            raise ValueError("fewer than two logged samples or a summary that is not an object")
-        missing = [k for k in ("inertia_true_kg_m2", "w1_true") if k not in summary]
-        missing += [k for k in ("nu_rad_s", "euler_rad", "pos_m", "w2_hat_kg_m2") if k not in log]
-        if missing:
-            raise ValueError(f"missing {', '.join(missing)}")
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        raise QuadadaptError(f"{run_dir}: cannot draw figures: {str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__}") from None
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        # A diverged or constant log draws (flat ranges, NaN tails) without matplotlib's warnings.
+        warnings.simplefilter("ignore")
+        return _draw(plt, summary, log, include_transient)
+
+
+def _finite_limits(values: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """Per-column (min, max) over the finite values of ``values`` (n, k); None when there are none."""
+    finite = np.where(np.isfinite(values), values, np.nan)
+    if not np.isfinite(finite).any(axis=0).all():
+        return None
+    return np.nanmin(finite, axis=0), np.nanmax(finite, axis=0)
+
+
+def _draw(plt, summary: dict[str, Any], log: dict[str, np.ndarray], include_transient: bool) -> dict[str, Any]:
     t = log["t_s"]
-    true_i = np.array(summary["inertia_true_kg_m2"])
-    true_w1 = np.array(summary["w1_true"])
+    true_i = np.array(summary["inertia_true_kg_m2"], dtype=float)
+    true_w1 = np.array(summary["w1_true"], dtype=float)
+    offline = np.array(summary["offline_inertia_kg_m2"], dtype=float)  # NaN where no fit was possible
     tr = include_transient
     figs = {
         "fig1_body_rates": _three(plt, t, log["nu_rad_s"], log["nu_d_rad_s"], ("p", "q", "r"), "rad/s", "Fig. 1: body rates p, q, r", tr),
@@ -135,14 +154,15 @@ def build_figures(run_dir: str | Path, include_transient: bool = False) -> dict[
     ax = fig.add_subplot(projection="3d")
     ax.plot(*log["pos_m"].T, color=style.mpl(style.FLOWN_RGB), label="flown", lw=1.6, zorder=2)
     ax.plot(*log["pos_d_m"].T, color=style.mpl(style.DESIRED_RGB), label="desired", zorder=3, lw=1.0, ls=(0, (4, 2)))
-    both = np.concatenate([log["pos_m"], log["pos_d_m"]])
-    lo, hi = both.min(axis=0), both.max(axis=0)
-    span = np.maximum(hi - lo, 0.05)
-    pad = 0.05 * span.max()
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
-    ax.set_zlim(lo[2] - pad, hi[2] + pad)
-    ax.set_box_aspect(tuple(span + 2 * pad), zoom=0.82)  # equal axes: one metre is as long on each axis; zoomed out so the z label fits
+    limits = _finite_limits(np.concatenate([log["pos_m"], log["pos_d_m"]]))
+    if limits is not None:
+        lo, hi = limits
+        span = np.maximum(hi - lo, 0.05)
+        pad = 0.05 * span.max()
+        ax.set_xlim(lo[0] - pad, hi[0] + pad)
+        ax.set_ylim(lo[1] - pad, hi[1] + pad)
+        ax.set_zlim(lo[2] - pad, hi[2] + pad)
+        ax.set_box_aspect(tuple(span + 2 * pad), zoom=0.82)  # equal axes: one metre is as long on each axis; zoomed out so the z label fits
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
@@ -155,14 +175,20 @@ def build_figures(run_dir: str | Path, include_transient: bool = False) -> dict[
         c = style.mpl(style.AXIS_RGB[i])
         ax.plot(t, log["w2_hat_kg_m2"][:, i], color=c, label=f"{name} estimate (kg·m²)", **ACTUAL_KW)
         ax.axhline(true_i[i], color=style.mpl(style.lighter(style.AXIS_RGB[i], 0.4)), label=f"{name} true (kg·m²)", **REFERENCE_KW)
-        ax.axhline(summary["offline_inertia_kg_m2"][i], color="0.35", ls=":", lw=1.0, zorder=4, label=f"{name} offline LS (kg·m²)")
+        references = [np.array([true_i[i]])]
+        if np.isfinite(offline[i]):  # no offline fit (too little excitation, or a flight cut short): no line
+            ax.axhline(offline[i], color="0.35", ls=":", lw=1.0, zorder=4, label=f"{name} offline LS (kg·m²)")
+            references.append(np.array([offline[i]]))
         ax.set_ylabel(f"{name} (kg·m²)")
         ax.grid(True, alpha=0.3)
-        _steady(ax, t, [log["w2_hat_kg_m2"][:, i]], tr, [np.array([true_i[i]]), np.array([summary["offline_inertia_kg_m2"][i]])])
+        _steady(ax, t, [log["w2_hat_kg_m2"][:, i]], tr, references)
         _legend_outside(ax)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle("Inertia: estimated against true")
     figs["fig9_inertia"] = fig
+    if summary.get("status") == "diverged" and summary.get("diverged_at_s") is not None:
+        for fig in figs.values():  # a cut-short flight says so on every figure
+            fig.suptitle(f"{fig.get_suptitle()} (diverged at t = {summary['diverged_at_s']:.3f} s)")
     return figs
 
 
@@ -203,30 +229,49 @@ def text_outside_canvas(fig) -> list[str]:
 
 def make_figures(run_dir: str | Path, formats: tuple[str, ...] | list[str] = ("png",), dpi: int = 200,
                  include_transient: bool = False) -> dict[str, Any]:
-    """Draw every figure of a run folder in each format; returns (and writes) the manifest."""
+    """Draw every figure of a run folder in each format into ``RUN_DIR/figures``; returns (and
+    writes) the manifest. The run is read and the folder checked before anything is drawn:
+    ``figures/`` is written only where it is new, empty or a figures folder quadadapt wrote
+    (:func:`outputs.check_folder_target`), never over a user's own folder of that name; each
+    file is written atomically."""
     for f in formats:
         if f not in FORMATS:
             raise QuadadaptError(f"figures: unknown format {f!r} (choose from {', '.join(FORMATS)})")
+    if not MIN_DPI <= dpi <= MAX_DPI:
+        raise QuadadaptError(f"figures: --dpi {dpi} is outside [{MIN_DPI}, {MAX_DPI}]")
     run = Path(run_dir)
+    data = read_run(run)
+    out = check_folder_target(run / "figures", "figures", "figures")
     plt = _pyplot()
-    figs = build_figures(run, include_transient)
-    out = run / "figures"
-    out.mkdir(exist_ok=True)
-    manifest: dict[str, Any] = {"run": str(run), "dpi": dpi, "formats": list(formats), "figures": {}}
-    for name, fig in figs.items():
-        clipped = text_outside_canvas(fig)
-        files = []
-        for f in formats:
-            path = out / f"{name}.{f}"
-            fig.savefig(path, dpi=dpi)
-            files.append(path.name)
-        entries = []
-        for ax in fig.axes:
-            entry = {"title": ax.get_ylabel(), "xlim": list(map(float, ax.get_xlim())), "ylim": list(map(float, ax.get_ylim()))}
-            if hasattr(ax, "get_zlim"):
-                entry["zlim"] = list(map(float, ax.get_zlim()))
-            entries.append(entry)
-        manifest["figures"][name] = {"file": files[0], "files": files, "axes": entries, "text_outside_canvas": clipped}
-        plt.close(fig)
-    (out / "figures.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    figs = build_figures(run, include_transient, data)
+    try:
+        out.mkdir(exist_ok=True)
+        mark_folder(out, "figures")
+    except OSError as exc:
+        for fig in figs.values():
+            plt.close(fig)
+        raise OutputError(f"figures {out}: cannot write the figures here: {exc.strerror or exc}") from None
+    manifest: dict[str, Any] = {"run": str(run), "dpi": dpi, "formats": list(formats), "status": data[0].get("status"),
+                                "figures": {}}
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            for name, fig in figs.items():
+                clipped = text_outside_canvas(fig)
+                files = []
+                for f in formats:
+                    with atomic_path(out / f"{name}.{f}") as tmp:
+                        fig.savefig(tmp, dpi=dpi, format=f)
+                    files.append(f"{name}.{f}")
+                entries = []
+                for ax in fig.axes:
+                    entry = {"title": ax.get_ylabel(), "xlim": list(map(float, ax.get_xlim())), "ylim": list(map(float, ax.get_ylim()))}
+                    if hasattr(ax, "get_zlim"):
+                        entry["zlim"] = list(map(float, ax.get_zlim()))
+                    entries.append(entry)
+                manifest["figures"][name] = {"file": files[0], "files": files, "axes": entries, "text_outside_canvas": clipped}
+    finally:
+        for fig in figs.values():
+            plt.close(fig)
+    write_text_atomic(out / "figures.json", json.dumps(manifest, indent=2) + "\n")
     return manifest

@@ -242,14 +242,25 @@ def _log_geometry(rec: rr.RecordingStream, model: mujoco.MjModel) -> None:
             rec.log(path, rr.Ellipsoids3D(half_sizes=[[size[0]] * 3], colors=[color], fill_mode="solid"), static=True)
 
 
+MAX_GROUND_M = 1e4  # the ground and its grid cover at most this far from the origin (a diverged log can hold any value)
+MAX_GRID_LINES = 400  # per direction: the grid's spacing doubles from 0.5 m until it fits
+
+
 def path_bounds(*paths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    pts = np.concatenate([np.asarray(p).reshape(-1, 3) for p in paths])
+    """(low, high) corners of the finite points of ``paths`` (m); the origin where none is finite."""
+    pts = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 3) for p in paths])
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    if not len(pts):
+        return np.zeros(3), np.zeros(3)
     return pts.min(axis=0), pts.max(axis=0)
 
 
 def log_ground(rec: rr.RecordingStream, lo: np.ndarray, hi: np.ndarray, path: str = "world/ground") -> None:
     """An opaque ground plate at z = 0 with a 0.5 m grid, covering the flown area plus 3 m."""
+    lo, hi = np.clip(lo, -MAX_GROUND_M, MAX_GROUND_M), np.clip(hi, -MAX_GROUND_M, MAX_GROUND_M)
     step = 0.5
+    while max(hi[:2] - lo[:2]) + 6.0 > MAX_GRID_LINES * step:
+        step *= 2.0
     x0, y0 = np.floor((lo[:2] - 3.0) / step) * step
     x1, y1 = np.ceil((hi[:2] + 3.0) / step) * step
     rec.log(f"{path}/plate", rr.Boxes3D(centers=[[(x0 + x1) / 2, (y0 + y1) / 2, -0.003]], half_sizes=[[(x1 - x0) / 2, (y1 - y0) / 2, 0.002]],

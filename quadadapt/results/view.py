@@ -17,6 +17,7 @@ another address is asked for, and stops when the command does (Ctrl-C) unless
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import shutil
@@ -31,7 +32,8 @@ import numpy as np
 
 from quadadapt.errors import QuadadaptError
 from quadadapt.results import style
-from quadadapt.results.run_folder import LOG, RECORDING, SCENARIO, SUMMARY, load_log
+from quadadapt.results.outputs import atomic_path, check_file_target
+from quadadapt.results.run_folder import LOG, RECORDING, SCENARIO, SUMMARY, RunFolderError, load_log, load_summary, load_text
 
 INERTIA = ("Ix", "Iy", "Iz")
 AXES = ("x", "y", "z")
@@ -61,8 +63,12 @@ def expand_run_dirs(run_dirs: list[str | Path]) -> tuple[list[Path], list[str]]:
     folders, notes = [], []
     for d in map(Path, run_dirs):
         flights = d / "flights"
-        if not (d / SUMMARY).is_file() and flights.is_dir():
-            found = sorted(f for f in flights.iterdir() if (f / SUMMARY).is_file())
+        try:
+            found = sorted(f for f in flights.iterdir() if (f / SUMMARY).is_file()) \
+                if not (d / SUMMARY).exists() and flights.is_dir() else None
+        except OSError:  # an unreadable folder: the loader says what is wrong with it
+            found = None
+        if found:  # a sweep's flights; an empty or unreadable one is reported by the loader
             if len(found) > MAX_SWEEP_FLIGHTS:
                 notes.append(f"{d}: showing the first {MAX_SWEEP_FLIGHTS} of {len(found)} flights (name flight folders to pick others)")
             folders += found[:MAX_SWEEP_FLIGHTS]
@@ -71,30 +77,52 @@ def expand_run_dirs(run_dirs: list[str | Path]) -> tuple[list[Path], list[str]]:
     return folders, notes
 
 
-def load_runs(run_dirs: list[str | Path]) -> list[Run]:
+# What the comparison reads of each run: summary fields and log columns (checked when loaded).
+SUMMARY_FIELDS = ("scenario", "variant", "status", "seed", "expectations_passed", "sim_time_s", "inertia_true_kg_m2",
+                  "w1_true", "inertia_final_estimate_kg_m2", "w1_final_estimate", "inertia_error_pct")
+LOG_COLUMNS = ("t_s", "w2_hat_kg_m2", "w1_hat", "pos_m", "pos_d_m", "e_rad_s")
+# And what one run's layout (run_blueprint_file) reads: every plot of the recording.
+PLOT_COLUMNS = LOG_COLUMNS + ("euler_rad", "eta_d_filtered_rad", "nu_rad_s", "nu_d_rad_s", "tau_cmd_nm", "wrench_achieved",
+                              "rotor_thrust_n")
+RRD_MAGIC = b"RRF2"  # the first bytes of every Rerun recording file
+
+
+def load_runs(run_dirs: list[str | Path], errors: list[str] | None = None) -> list[Run]:
     """Run folders with unique labels (the folder name, or parent/name where names repeat); a
-    sweep's output folder stands for its flights."""
+    sweep's output folder stands for its flights. An unreadable folder raises
+    :class:`RunFolderError`, or, when ``errors`` is given, is skipped with its one-line reason
+    appended there."""
     from quadadapt.results.recording import recording_id
 
     if not run_dirs:
         raise QuadadaptError("view: give at least one run folder")
     folders, _ = expand_run_dirs(run_dirs)
+    loaded = []
     for f in folders:
-        if not (f / SUMMARY).is_file():
-            raise QuadadaptError(f"{f}: not a run folder (no {SUMMARY})")
-    names = [f.name for f in folders]
-    labels = [f"{f.parent.name}/{f.name}" if names.count(f.name) > 1 else f.name for f in folders]
-    for i, label in enumerate(labels):
-        if labels.count(label) > 1:
-            labels[i] = f"{label}#{i + 1}"
+        try:
+            summary = load_summary(f, SUMMARY_FIELDS)
+            scenario_text = load_text(f, SCENARIO)
+            log = load_log(f, require=LOG_COLUMNS, columns=LOG_COLUMNS) if (f / LOG).exists() else None
+        except RunFolderError as exc:
+            if errors is None:
+                raise
+            errors.append(str(exc))
+            continue
+        loaded.append((f, summary, scenario_text, log))
+    names = [f.name for f, *_ in loaded]
+    labels = [f"{f.absolute().parent.name}/{f.name}" if names.count(f.name) > 1 else f.name for f, *_ in loaded]
+    labels = [f"{label}#{i + 1}" if labels.count(label) > 1 else label for i, label in enumerate(labels)]
     runs = []
-    for f, label in zip(folders, labels):
-        summary = json.loads((f / SUMMARY).read_text())
-        scenario_text = (f / SCENARIO).read_text() if (f / SCENARIO).is_file() else json.dumps(summary, sort_keys=True)
-        log = load_log(f) if (f / LOG).is_file() else None
+    for (f, summary, scenario_text, log), label in zip(loaded, labels):
+        if scenario_text is None:
+            scenario_text = json.dumps(summary, sort_keys=True)
         slug = re.sub(r"[^A-Za-z0-9_-]+", "_", label).strip("_") or "run"
         runs.append(Run(f, label, slug, summary, log, recording_id(f, scenario_text)))
     return runs
+
+
+def _num(x: float | None) -> float:
+    return math.nan if x is None else float(x)
 
 
 def _union(ranges: list[tuple[float, float] | None]) -> tuple[float, float] | None:
@@ -102,16 +130,22 @@ def _union(ranges: list[tuple[float, float] | None]) -> tuple[float, float] | No
     return (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
 
 
-def write_comparison(run_dirs: list[str | Path], path: str | Path, include_transient: bool = False) -> Path:
-    """Write the comparison recording of several run folders to ``path`` (``.rrd``)."""
+def write_comparison(run_dirs: list[str | Path] | list[Run], path: str | Path, include_transient: bool = False) -> Path:
+    """Write the comparison recording of several run folders (or runs already loaded) to
+    ``path`` (``.rrd``), atomically."""
+    runs = run_dirs if run_dirs and all(isinstance(r, Run) for r in run_dirs) else load_runs(run_dirs)
+    path = Path(path)
+    with atomic_path(path) as tmp, np.errstate(all="ignore"):
+        _write_comparison(runs, tmp, include_transient)
+    return path
+
+
+def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> None:
     import rerun as rr
     import rerun.blueprint as rrb
 
     from quadadapt.results.recording import COMPARISON_APPLICATION_ID, TIMELINE, log_ground, path_bounds
 
-    runs = load_runs(run_dirs)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     comparison_id = str(uuid.uuid5(uuid.NAMESPACE_URL, "quadadapt-compare:" + ",".join(r.recording_id for r in runs)))
     rec = rr.RecordingStream(COMPARISON_APPLICATION_ID, recording_id=comparison_id)
 
@@ -135,7 +169,7 @@ def write_comparison(run_dirs: list[str | Path], path: str | Path, include_trans
     for k, run in enumerate(runs):
         rgb = style.RUN_RGB[k % len(style.RUN_RGB)]
         s, log = run.summary, run.log
-        true_i, true_w1 = np.array(s["inertia_true_kg_m2"]), np.array(s["w1_true"])
+        true_i, true_w1 = np.array(s["inertia_true_kg_m2"], dtype=float), np.array(s["w1_true"], dtype=float)
         t_end = run.duration_s
         for i, ix in enumerate(INERTIA):
             origin = f"compare/inertia/{ix}"
@@ -144,7 +178,7 @@ def write_comparison(run_dirs: list[str | Path], path: str | Path, include_trans
                 line(origin, f"{origin}/{run.slug}/estimate", log["t_s"], log["w2_hat_kg_m2"][:, i], f"{run.label}: {ix} estimate (kg·m²)", rgb)
                 line(origin, f"{origin}/{run.slug}/true", log["t_s"], np.full(len(log["t_s"]), true_i[i]), f"{run.label}: {ix} true (kg·m²)", rgb, True)
             else:
-                point(origin, f"{origin}/{run.slug}/final", t_end, s["inertia_final_estimate_kg_m2"][i], f"{run.label}: {ix} final estimate, summary only (kg·m²)", rgb)
+                point(origin, f"{origin}/{run.slug}/final", t_end, _num(s["inertia_final_estimate_kg_m2"][i]), f"{run.label}: {ix} final estimate, summary only (kg·m²)", rgb)
                 line(origin, f"{origin}/{run.slug}/true", np.array([0.0, t_end]), np.full(2, true_i[i]), f"{run.label}: {ix} true (kg·m²)", rgb, True)
         for i, a in enumerate(AXES):
             origin = f"compare/w1/{a}"
@@ -153,7 +187,7 @@ def write_comparison(run_dirs: list[str | Path], path: str | Path, include_trans
                 line(origin, f"{origin}/{run.slug}/estimate", log["t_s"], log["w1_hat"][:, i], f"{run.label}: Ŵ1_{a} estimate (1)", rgb)
                 line(origin, f"{origin}/{run.slug}/true", log["t_s"], np.full(len(log["t_s"]), true_w1[i]), f"{run.label}: W1_{a} true (1)", rgb, True)
             else:
-                point(origin, f"{origin}/{run.slug}/final", t_end, s["w1_final_estimate"][i], f"{run.label}: Ŵ1_{a} final, summary only (1)", rgb)
+                point(origin, f"{origin}/{run.slug}/final", t_end, _num(s["w1_final_estimate"][i]), f"{run.label}: Ŵ1_{a} final, summary only (1)", rgb)
         if log is not None:
             titles["compare/position_error"] = "Position error |pd − p| of each run (m)"
             titles["compare/rate_error"] = "Rate error |e| of each run (rad/s)"
@@ -211,14 +245,13 @@ def write_comparison(run_dirs: list[str | Path], path: str | Path, include_trans
     rec.log("compare/runs", rr.TextDocument(runs_markdown(runs), media_type=rr.MediaType.MARKDOWN), static=True)
     rec.flush()
     rec.disconnect()
-    return path
 
 
 def runs_markdown(runs: list[Run]) -> str:
     lines = ["| run | hue | scenario · variant · seed | status | verdict | final error Ix / Iy / Iz (%) | shown |", "|---|---|---|---|---|---|---|"]
     for k, r in enumerate(runs):
         s = r.summary
-        err = " / ".join(f"{e:+.2f}" for e in s["inertia_error_pct"])
+        err = " / ".join("n/a" if e is None else f"{e:+.2f}" for e in s["inertia_error_pct"])
         shown = "full log" if r.log is not None else "summary only"
         verdict = "pass" if s.get("expectations_passed") else "**FAIL**"
         hue = style.RUN_HUE_NAMES[k % len(style.RUN_HUE_NAMES)]
@@ -278,32 +311,55 @@ def open_viewer(files: list[str], serve: bool, keep_serving: bool = False, bind:
 
 def run_blueprint_file(run_dir: str | Path, path: str | Path, include_transient: bool) -> Path | None:
     """A ``.rbl`` layout for one run's recording with its y ranges recomputed (to include the
-    transient); None when the folder has no log."""
+    transient), written atomically; None when the folder has no log."""
     from quadadapt.results.recording import APPLICATION_ID, blueprint, plots_of_log, top_view_frame
 
     run_dir = Path(run_dir)
-    if not (run_dir / LOG).is_file():
+    if not (run_dir / LOG).exists():
         return None
-    summary = json.loads((run_dir / SUMMARY).read_text())
-    log = load_log(run_dir)
+    summary = load_summary(run_dir, ("inertia_true_kg_m2", "w1_true", "rotor_thrust_limit_n"))
+    log = load_log(run_dir, require=PLOT_COLUMNS)
     limit = summary.get("rotor_thrust_limit_n")
-    plots = plots_of_log(log, np.array(summary["inertia_true_kg_m2"]), np.array(summary["w1_true"]), limit)
-    center, height = top_view_frame(log["pos_m"], log["pos_d_m"])
-    blueprint(log, plots, include_transient, center, height).save(APPLICATION_ID, str(path))
+    with np.errstate(all="ignore"):
+        plots = plots_of_log(log, np.array(summary["inertia_true_kg_m2"], dtype=float), np.array(summary["w1_true"], dtype=float), limit)
+        center, height = top_view_frame(log["pos_m"], log["pos_d_m"])
+        with atomic_path(path) as tmp:
+            blueprint(log, plots, include_transient, center, height).save(APPLICATION_ID, str(tmp))
     return Path(path)
 
 
-def view_files(run_dirs: list[str], out: str | Path, include_transient: bool) -> list[str]:
+def _recording(run: Path) -> Path | None:
+    """The run's ``recording.rrd`` when it has one (checked to be a Rerun recording)."""
+    path = run / RECORDING
+    if not path.exists():
+        return None
+    try:
+        with open(path, "rb") as f:
+            magic = f.read(len(RRD_MAGIC))
+    except OSError as exc:
+        raise RunFolderError(f"{path}: cannot be read: {exc.strerror or exc}") from None
+    if not path.is_file() or magic != RRD_MAGIC:
+        raise RunFolderError(f"{path}: not a Rerun recording")
+    return path
+
+
+def view_files(run_dirs: list[str] | list[Run], out: str | Path, include_transient: bool, save: bool = False) -> list[str]:
     """What to open: one run's recording (with a recomputed layout when asked), or the
-    comparison of several written to ``out``."""
-    runs, _ = expand_run_dirs(run_dirs)
-    for r in runs:
-        if not (r / SUMMARY).is_file():
-            raise QuadadaptError(f"{r}: not a run folder (no {SUMMARY})")
-    if len(runs) == 1 and (runs[0] / RECORDING).is_file():
-        files = [str(runs[0] / RECORDING)]
-        if include_transient:
-            bp = run_blueprint_file(runs[0], Path(out).with_suffix(".rbl"), True)
-            files += [str(bp)] if bp else []
-        return files
-    return [str(write_comparison(runs, out, include_transient))]
+    comparison of several written to ``out``. With ``save`` one run's recording is copied to
+    ``out`` (and its layout beside it, ``.rbl``)."""
+    runs = run_dirs if run_dirs and all(isinstance(r, Run) for r in run_dirs) else load_runs(run_dirs)
+    recording = _recording(runs[0].folder) if len(runs) == 1 else None
+    if recording is None:
+        return [str(write_comparison(runs, out, include_transient))]
+    layout = Path(out).with_suffix(".rbl")
+    if include_transient and save:
+        check_file_target(layout, (".rbl",), "--save")
+    files = [str(recording)]
+    if save:
+        with atomic_path(out) as tmp:
+            shutil.copyfile(recording, tmp)
+        files = [str(out)]
+    if include_transient:
+        bp = run_blueprint_file(runs[0].folder, layout, True)
+        files += [str(bp)] if bp else []
+    return files
