@@ -110,6 +110,17 @@ def build_figures(run_dir: str | Path, include_transient: bool = False,
         return _draw(plt, summary, log, include_transient)
 
 
+PLOTTABLE_ABS = 1e15
+"""Values beyond this magnitude are drawn as gaps: no state of a flying vehicle reaches them (a
+diverged or damaged log can hold anything), and matplotlib's ranges overflow near float64's end."""
+
+
+def _plottable(values) -> np.ndarray:
+    """``values`` as floats, NaN where they are not finite or beyond :data:`PLOTTABLE_ABS`."""
+    v = np.array(values, dtype=float)
+    return np.where(np.abs(v) <= PLOTTABLE_ABS, v, np.nan)
+
+
 def _finite_limits(values: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """Per-column (min, max) over the finite values of ``values`` (n, k); None when there are none."""
     finite = np.where(np.isfinite(values), values, np.nan)
@@ -120,9 +131,10 @@ def _finite_limits(values: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
 
 def _draw(plt, summary: dict[str, Any], log: dict[str, np.ndarray], include_transient: bool) -> dict[str, Any]:
     t = log["t_s"]
-    true_i = np.array(summary["inertia_true_kg_m2"], dtype=float)
-    true_w1 = np.array(summary["w1_true"], dtype=float)
-    offline = np.array(summary["offline_inertia_kg_m2"], dtype=float)  # NaN where no fit was possible
+    log = {k: _plottable(v) for k, v in log.items()}
+    true_i = _plottable(summary["inertia_true_kg_m2"])
+    true_w1 = _plottable(summary["w1_true"])
+    offline = _plottable(summary["offline_inertia_kg_m2"])  # NaN where no fit was possible
     tr = include_transient
     figs = {
         "fig1_body_rates": _three(plt, t, log["nu_rad_s"], log["nu_d_rad_s"], ("p", "q", "r"), "rad/s", "Fig. 1: body rates p, q, r", tr),
@@ -174,8 +186,10 @@ def _draw(plt, summary: dict[str, Any], log: dict[str, np.ndarray], include_tran
     for i, (ax, name) in enumerate(zip(axes, ("Ix", "Iy", "Iz"))):
         c = style.mpl(style.AXIS_RGB[i])
         ax.plot(t, log["w2_hat_kg_m2"][:, i], color=c, label=f"{name} estimate (kg·m²)", **ACTUAL_KW)
-        ax.axhline(true_i[i], color=style.mpl(style.lighter(style.AXIS_RGB[i], 0.4)), label=f"{name} true (kg·m²)", **REFERENCE_KW)
-        references = [np.array([true_i[i]])]
+        references = []
+        if np.isfinite(true_i[i]):
+            ax.axhline(true_i[i], color=style.mpl(style.lighter(style.AXIS_RGB[i], 0.4)), label=f"{name} true (kg·m²)", **REFERENCE_KW)
+            references.append(np.array([true_i[i]]))
         if np.isfinite(offline[i]):  # no offline fit (too little excitation, or a flight cut short): no line
             ax.axhline(offline[i], color="0.35", ls=":", lw=1.0, zorder=4, label=f"{name} offline LS (kg·m²)")
             references.append(np.array([offline[i]]))

@@ -222,8 +222,11 @@ def replay(run_dir: str | Path, speed: float = 1.0, loop: bool = False) -> None:
                 data.time = t_s[i]
                 mujoco.mj_forward(model, data)
                 viewer.sync()
-                wait = (t_s[i] - t_s[0]) / speed - (time.perf_counter() - start)
-                if wait > 0:
-                    time.sleep(wait)
+                # Short sleeps: a long gap between samples still lets the viewer be closed.
+                while viewer.is_running():
+                    wait = (t_s[i] - t_s[0]) / speed - (time.perf_counter() - start)
+                    if wait <= 0:
+                        break
+                    time.sleep(min(wait, 0.05))
             if not loop:
                 break

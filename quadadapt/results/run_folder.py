@@ -146,6 +146,7 @@ at the 1 kHz control rate for 10 minutes is 6·10^7. Declared shapes above it ar
 anything is allocated, so reading any log costs at most about 2 GiB, whatever its file says."""
 MAX_LOG_BYTES = 8 * MAX_LOG_VALUES  # the decoded bound in bytes, and the bound on the file itself
 MAX_LOG_COLUMNS = 4096
+MAX_LOG_TIME_S = 1e9  # 30 years: no flight is longer; frame counts and plot ranges stay finite
 _MAX_CENTRAL_DIRECTORY = 2**20  # the zip's table of members: ~100 bytes a column
 _MAX_HEADER = 10_000  # bytes of one .npy header (numpy's own default bound)
 
@@ -401,8 +402,9 @@ def load_log(run_dir: str | Path, require: Iterable[str] = ("t_s",), columns: It
             struct.error, RuntimeError) as exc:  # what zipfile, zlib and numpy raise on a broken file
         raise RunFolderError(f"{path}: not a readable flight log: {_first_line(exc)}") from None
     t = log["t_s"]
-    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
-        raise RunFolderError(f"{path}: not a readable flight log: 't_s' is not finite and increasing")
+    if not np.all(np.abs(t) <= MAX_LOG_TIME_S) or np.any(np.diff(t) < 0):
+        raise RunFolderError(f"{path}: not a readable flight log: 't_s' is not finite, increasing and within "
+                             f"±{MAX_LOG_TIME_S:g} s")
     return log
 
 
