@@ -413,7 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--port", type=bounded(1, 65535, int), default=9876, help="gRPC port of the viewer (default: 9876)")
     view.add_argument("--web-port", type=bounded(1, 65535, int), default=9090, help="HTTP port of the web viewer with --serve (default: 9090)")
     view.add_argument("--include-transient", action="store_true", help="let the plots' y ranges include the first 0.5 s")
-    view.add_argument("--save", metavar="FILE", help="write the comparison recording (.rrd) to FILE and open nothing")
+    view.add_argument("--save", metavar="FILE", help="write the recording that would be opened (one run's, or the comparison; .rrd) to FILE and open nothing")
     view.set_defaults(func=_cmd_view)
     replay = sub.add_parser("replay", help="replay a run in MuJoCo's passive viewer (needs a display)")
     replay.add_argument("run", metavar="RUN_DIR", help="run folder with model.xml and flight.npz")

@@ -333,12 +333,14 @@ def _recording(run: Path) -> Path | None:
     path = run / RECORDING
     if not path.exists():
         return None
+    if not path.is_file():  # checked before opening: a pipe of that name would block
+        raise RunFolderError(f"{path}: is not a regular file")
     try:
         with open(path, "rb") as f:
             magic = f.read(len(RRD_MAGIC))
     except OSError as exc:
         raise RunFolderError(f"{path}: cannot be read: {exc.strerror or exc}") from None
-    if not path.is_file() or magic != RRD_MAGIC:
+    if magic != RRD_MAGIC:
         raise RunFolderError(f"{path}: not a Rerun recording")
     return path
 
