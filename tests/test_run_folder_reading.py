@@ -721,3 +721,41 @@ def test_fuzz_run_folder_corruption(base_run, capsys, corruption, command):
 def test_fuzz_run_folder_corruption_quick(base_run, capsys, corruption, command):
     """The same on the commands that draw nothing, with few examples: part of the default run."""
     _check_corruption(base_run, capsys, corruption, command)
+
+
+def test_replay_reads_the_folder_first_and_a_long_gap_does_not_hold_a_closed_viewer(base_run, tmp_path, monkeypatch):
+    """With a display (faked), replay flies the logged poses through the passive viewer; a log
+    whose last sample is far off (20 s after the others) ends as soon as the viewer is closed,
+    instead of sleeping through the gap."""
+    import mujoco.viewer
+
+    folder = _copy(base_run, tmp_path)
+    log = _log_of(folder)
+    log["t_s"] = log["t_s"].copy()
+    log["t_s"][-1] = 20.0
+    _save_npz(folder, log)
+
+    class Viewer:
+        cam = type("Cam", (), {})()
+        syncs = 0
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            return False
+
+        def is_running(self):
+            return Viewer.syncs < len(log["t_s"]) or time.perf_counter() - start < 0.3  # closed 0.3 s into the gap
+
+        def sync(self):
+            Viewer.syncs += 1
+
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr(mujoco.viewer, "launch_passive", lambda model, data: Viewer())
+    from quadadapt.results.replay import replay
+
+    start = time.perf_counter()
+    replay(folder, speed=1.0)
+    assert time.perf_counter() - start < 3.0
+    assert Viewer.syncs == len(log["t_s"])  # every sample was shown
