@@ -488,7 +488,10 @@ def test_any_out_is_refused_intact_or_accepted_because_empty_or_ours(inputs, tmp
     capsys.readouterr()
     code = main(_command(kind, inputs, str(out)))
     captured = capsys.readouterr()
-    ours = marker == kind or (marker in (None, "garbage") and set(names) <= KNOWN_ENTRIES[kind])
+    # Ours: no marker of another kind, and every entry one the command writes, as it writes it
+    # (a flights/ or figures/ holding a stray file is not ours, marker or no marker).
+    ours = marker in (kind, None, "garbage") and all(
+        n in KNOWN_ENTRIES[kind] and n not in ("flights", "figures") and not is_dir for n, is_dir in zip(names, dirs))
     expect_accepted = form in ("missing", "nested-missing", "empty") or (form == "folder" and ours)
     if expect_accepted:
         assert code == 0, captured.err

@@ -68,11 +68,13 @@ def test_summary_is_strict_json_with_reasons_for_nulls(tmp_path):
 def test_rerun_into_an_existing_folder_replaces_it_whole(tmp_path):
     out = tmp_path / "run"
     main(["run", str(_write(tmp_path, "name: first\nsimulation: {duration_s: 0.2}\nlogging: {rerun: false}\n")), "--out", str(out)])
-    (out / "stale.txt").write_text("from the first run")
+    # A file quadadapt derived from the first run (an export) goes with it: the folder is
+    # replaced whole. (A user's own file would stop the rerun instead: tests/test_outputs.py.)
+    assert main(["export", str(out)]) == 0 and (out / "flight.csv").is_file()
     main(["run", str(_write(tmp_path, "name: second\nsimulation: {duration_s: 0.2}\nlogging: {rerun: false}\n", "b.yaml")),
           "--out", str(out)])
     assert _strict(out / "summary.json")["scenario"] == "second"
-    assert not (out / "stale.txt").exists()
+    assert not (out / "flight.csv").exists()
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
