@@ -85,7 +85,7 @@ def _check_diagonal(diag: tuple[float, float, float], key: str) -> None:
 
 @functools.lru_cache(maxsize=1)
 def _recorder_columns() -> int:
-    from quadadapt.sim.recorder import LOG_COLUMNS
+    from quadadapt.config.log_layout import LOG_COLUMNS
 
     return sum(LOG_COLUMNS.values())
 

@@ -300,7 +300,7 @@ def _base(sweep: SweepFile, path: Path) -> dict:
 
 @functools.lru_cache(maxsize=1)
 def _summary_columns() -> int:
-    from quadadapt.sim.batch import SUMMARY_COLUMNS
+    from quadadapt.config.log_layout import SUMMARY_COLUMNS
 
     return sum(SUMMARY_COLUMNS.values())
 
@@ -425,7 +425,7 @@ def validate_sweep(path: str | Path) -> tuple[str, int]:
     without holding the flights: each is built, validated and dropped, with the sections no
     varied key touches validated once (a section's validation reads only the section; the
     scenario's cross-field checks still run for every flight). Returns (name, flights)."""
-    from quadadapt.sim.batch import _PER_FLIGHT, _first_difference, _shared_part
+    from quadadapt.config.batching import PER_FLIGHT, first_difference, shared_part
 
     path = Path(path)
     raw_file = read_yaml(path, "sweep")
@@ -444,7 +444,7 @@ def validate_sweep(path: str | Path) -> tuple[str, int]:
     total, chunk = parsed.flight_count, parsed.chunk_size
     # Keys at or under a per-flight path change nothing a batch shares (a record's fields are
     # what it was given): then no flight can differ from its chunk's first in a shared field.
-    shared_varies = any(not any(tuple(k.split("."))[:len(p)] == p for p in _PER_FLIGHT) for k in keys)
+    shared_varies = any(not any(tuple(k.split("."))[:len(p)] == p for p in PER_FLIGHT) for k in keys)
     batch_error: str | None = None
     first_plain: Any = None
     chunk_diff = chunk_products = None
@@ -466,11 +466,11 @@ def validate_sweep(path: str | Path) -> tuple[str, int]:
             continue
         j = index % chunk
         # Only the touched sections can differ between flights (the others are one record).
-        plain = _shared_part({k: to_plain(getattr(scenario, k)) for k in touched}) if shared_varies else None
+        plain = shared_part({k: to_plain(getattr(scenario, k)) for k in touched}) if shared_varies else None
         if j == 0:
             first_plain, chunk_diff, chunk_products = plain, None, None
         elif chunk_diff is None and plain != first_plain:
-            field = _first_difference(first_plain, plain)
+            field = first_difference(first_plain, plain)
             chunk_diff = f"sweep: flight {j} differs from flight 0 in {field}, which one batch must share"
         p = scenario.vehicle.perturbation
         if chunk_products is None and (any(p.products_kg_m2) or any(p.com_offset_m)):

@@ -15,7 +15,6 @@ gamma2, projection bounds), the initial estimates, the trajectory, the initial s
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from typing import Callable
@@ -24,11 +23,13 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from quadadapt.config.batching import check_batchable, shared_part
+from quadadapt.config.log_layout import SUMMARY_COLUMNS
 from quadadapt.config import build
 from quadadapt.control.xp import ARRAY
 from quadadapt.errors import ScenarioError
 from quadadapt.plant.vehicle import BODY, GroundTruth, Vehicle
-from quadadapt.scenario import Scenario, to_plain
+from quadadapt.scenario import Scenario
 from quadadapt.sim import compiled
 from quadadapt.sim.compiled import run as compiled_run
 from quadadapt.sim.flight import FlightResult, estimator_answers
@@ -41,49 +42,9 @@ from quadadapt.control.reference import Reference
 
 # The log columns a summary needs (offline fit, convergence times); full logs come from flying
 # a flight alone, which gives the same numbers.
-SUMMARY_COLUMNS = {"t_s": 1, "nu_rad_s": 3, "rotor_thrust_n": 4, "w2_hat_kg_m2": 3}
 
-_PER_FLIGHT = {
-    ("name",), ("description",), ("seed",), ("expect",), ("trajectory",), ("initial_state",),
-    ("vehicle", "perturbation", "inertia_scale"), ("vehicle", "perturbation", "inertia_kg_m2"),
-    ("vehicle", "perturbation", "mass_scale"), ("vehicle", "perturbation", "mass_kg"),
-    ("controller", "kp"), ("controller", "kd"), ("controller", "k_eta"), ("controller", "alpha"),
-    ("controller", "gamma1"), ("controller", "gamma2"), ("controller", "initial_estimate"),
-    ("controller", "projection", "inertia_min_scale"), ("controller", "projection", "inertia_max_scale"),
-    ("controller", "projection", "w1_bound"),
-    ("wind",), ("events",),  # issue 11: per flight (sensors and actuation are shared; noise seeds are the seeds)
-}
-
-
-def _shared_part(plain: dict, prefix: tuple = ()) -> dict:
-    out = {}
-    for key, value in plain.items():
-        path = (*prefix, key)
-        if path in _PER_FLIGHT:
-            continue
-        out[key] = _shared_part(value, path) if isinstance(value, dict) else value
-    return out
-
-
-def check_batchable(scenarios: list[Scenario]) -> None:
-    """Raise ScenarioError naming the first field that differs where a batch needs one value."""
-    reference = _shared_part(to_plain(scenarios[0]))
-    for i, s in enumerate(scenarios[1:], start=1):
-        other = _shared_part(to_plain(s))
-        if other != reference:
-            field = _first_difference(reference, other)
-            raise ScenarioError(f"sweep: flight {i} differs from flight 0 in {field}, which one batch must share")
-
-
-def _first_difference(a, b, prefix: str = "") -> str:
-    for key in a:
-        if isinstance(a[key], dict):
-            found = _first_difference(a[key], b[key], f"{prefix}{key}.")
-            if found:
-                return found
-        elif a[key] != b[key]:
-            return f"{prefix}{key}"
-    return ""
+# What may differ between the flights of one batch is declared once, in config/batching.py.
+_shared_part = shared_part  # older name, read by campaign/benchmark.py
 
 
 class BatchFlight:
