@@ -96,6 +96,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for warning in scenario.stability_warnings():
         print(f"warning: {warning}", file=sys.stderr)
     out = Path(args.out) if args.out else Path("runs") / scenario.name
+    from quadadapt.results.outputs import check_folder_target
+
+    check_folder_target(out, "run")  # a refused --out is one line before anything is printed or flown
+    if args.baselines:
+        for variant in ("fixed-nominal", "fixed-true"):
+            check_folder_target(out.with_name(f"{out.name}-{variant}"), "run")
     print(f"flying {scenario.name}: {scenario.simulation.duration_s:g} s, {scenario.rotors.mode} rotors, "
           f"{scenario.simulation.integrator} at {scenario.simulation.timestep_s:g} s, control {scenario.simulation.control_rate_hz:g} Hz",
           flush=True)

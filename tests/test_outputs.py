@@ -169,3 +169,22 @@ def test_a_users_file_in_a_marked_run_folder_keeps_it_from_being_replaced(tmp_pa
     (target / "analysis.ipynb").unlink()
     (target / "figures" / "mine.txt").write_text("x")  # deeper down counts too
     assert _fly(tmp_path, str(target), capsys)[0] == 2 and (target / "figures" / "mine.txt").exists()
+
+
+def test_a_path_under_a_file_is_refused_in_plain_words(tmp_path, capsys):
+    (tmp_path / "a.txt").write_text("keep")
+    code, err = _fly(tmp_path, str(tmp_path / "a.txt" / "x" / "y"), capsys)
+    assert code == 2 and "is a file, not a folder" in err and (tmp_path / "a.txt").read_text() == "keep"
+
+
+def test_baseline_folders_are_checked_before_the_main_flight(tmp_path, capsys):
+    """--baselines writes OUT-fixed-nominal and OUT-fixed-true: a user's folder of that name
+    stops the command before anything flies (it used to be found after the main flight)."""
+    (tmp_path / "r-fixed-true").mkdir()
+    (tmp_path / "r-fixed-true" / "notes.txt").write_text("mine")
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(SHORT)
+    code = main(["run", str(scenario), "--out", str(tmp_path / "r"), "--baselines"])
+    captured = capsys.readouterr()
+    assert code == 2 and "r-fixed-true" in captured.err and "flying" not in captured.out
+    assert not (tmp_path / "r").exists() and (tmp_path / "r-fixed-true" / "notes.txt").read_text() == "mine"

@@ -125,6 +125,11 @@ def check_folder_target(out: str | Path, kind: str, flag: str = "--out") -> Path
         raise OutputError(f"{flag} {out}: not a usable path ({exc})") from None
     if path.exists() and not path.is_dir():
         raise OutputError(f"{flag} {out}: exists and is not a folder; choose another {flag}")
+    for parent in resolved.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise OutputError(f"{flag} {out}: {parent} is a file, not a folder; choose another {flag}")
+            break
     if _contains_cwd(resolved):
         raise OutputError(f"{flag} {out}: is the working folder or one of its parents; choose a new folder "
                           f"(for example runs/NAME)")
