@@ -574,9 +574,14 @@ def _main(argv: list[str] | None) -> int:
     # MuJoCo's default warning handler appends to MUJOCO_LOG.TXT in the working directory; a
     # flight's warnings are in its MjData and summary already.
     import mujoco
+    import numpy as np
 
     previous_warning = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(lambda message: None)
+    # A value that overflows (an estimate near the float range, a diverged log) is written as
+    # inf/NaN, and null with a reason in summaries: numpy's multi-line RuntimeWarnings about it
+    # would only clutter the one-line output this command promises.
+    previous_np = np.seterr(all="ignore")
     previous = None
     if threading.current_thread() is threading.main_thread():
         # SIGTERM ends a command the way Ctrl-C does: cleanly, keeping what a flight has.
@@ -598,6 +603,7 @@ def _main(argv: list[str] | None) -> int:
         raise
     finally:
         mujoco.set_mju_user_warning(previous_warning)
+        np.seterr(**previous_np)
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 

@@ -628,3 +628,42 @@ def test_validate_refuses_what_run_would_refuse_before_flying(user_module, tmp_p
     code_r, _, err_r = cli("run", str(path), "--out", str(tmp_path / "r"))
     assert code_r == 2 and not (tmp_path / "r").exists()
     assert code_v == 2 and err_v == err_r and len(err_v.strip().splitlines()) == 1 and "estimators[0] (mine" in err_v
+
+
+HUGE = '''
+from quadadapt.estimators.base import Estimator
+
+
+class Huge(Estimator):
+    def reset(self, w1_0, inertia_0_kg_m2):
+        self._w1, self._i = tuple(w1_0), tuple(inertia_0_kg_m2)
+
+    def update(self, sig, dt_s):
+        if sig.t_s > 0.01:
+            self._i = (1e308, 1e308, 1e308)
+
+    @property
+    def w1(self):
+        return self._w1
+
+    @property
+    def inertia_kg_m2(self):
+        return self._i
+'''
+
+
+@pytest.mark.parametrize("role", ["shadow", "control"])
+def test_an_estimate_at_the_float_range_gives_no_numpy_warnings(tmp_path, monkeypatch, role):
+    """Finite but huge estimates overflow their errors: written as null, never a multi-line
+    RuntimeWarning on stderr (through the summary, the recording and the figures)."""
+    (tmp_path / "huge_est.py").write_text(HUGE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    raw = scenario_dict([{"type": "custom", "name": "h", "class_path": "huge_est:Huge"}], control="h" if role == "control" else None,
+                        duration_s=0.05)
+    raw.setdefault("logging", {})["rerun"] = True
+    path = tmp_path / "h.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    code, _, err = cli("run", str(path), "--out", str(tmp_path / "out"))
+    assert code in (0, 1) and "Warning" not in err, err
+    code, _, err = cli("figures", str(tmp_path / "out"))
+    assert code == 0 and "Warning" not in err, err

@@ -97,6 +97,13 @@ def estimator_summaries(result: FlightResult, true_diag: np.ndarray) -> dict[str
 def build_summary(result: FlightResult) -> dict[str, Any]:
     """The summary of a flight (what ``summary.json`` holds): status, true / initial / final
     inertia (kg·m²) and signed errors (%), tracking, rotors, excitation, every expectation."""
+    # An estimate near the float range overflows its error (inf, written as null with a
+    # reason): that is an answer, not a warning to print.
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        return _build_summary(result)
+
+
+def _build_summary(result: FlightResult) -> dict[str, Any]:
     scenario = result.scenario
     truth = result.vehicle.truth
     true_diag = truth.diag_kg_m2
