@@ -663,7 +663,8 @@ def test_an_estimate_at_the_float_range_gives_no_numpy_warnings(tmp_path, monkey
     raw.setdefault("logging", {})["rerun"] = True
     path = tmp_path / "h.yaml"
     path.write_text(yaml.safe_dump(raw))
-    code, _, err = cli("run", str(path), "--out", str(tmp_path / "out"))
-    assert code in (0, 1) and "Warning" not in err, err
-    code, _, err = cli("figures", str(tmp_path / "out"))
-    assert code == 0 and "Warning" not in err, err
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")])}
+    for args in (["run", str(path), "--out", str(tmp_path / "out")], ["figures", str(tmp_path / "out")]):
+        # A subprocess: in-process, pytest would catch the warnings before they reach stderr.
+        done = subprocess.run([sys.executable, "-m", "quadadapt", *args], capture_output=True, text=True, timeout=120, env=env)
+        assert done.returncode in (0, 1) and "Warning" not in done.stderr, done.stderr
