@@ -431,7 +431,7 @@ def build_model(
 
     path = SCENE_XML if scene else VEHICLE_XML
     if not path.is_file():
-        raise ParameterError(f"vehicle: model file {path} not found; install quadadapt from its repository with pip install -e .")
+        raise ParameterError(f"vehicle: model file {path} not found; the installation is incomplete: reinstall quadadapt the way it was installed (in a clone: pip install -e .)")
     spec = mujoco.MjSpec.from_file(str(path))
     spec.option.timestep = timestep_s
     spec.option.integrator = INTEGRATORS[integrator]

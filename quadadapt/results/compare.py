@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from quadadapt.errors import QuadadaptError
+from quadadapt.results.events import checked_events, event_table
 from quadadapt.results.run_folder import SUMMARY, SUMMARY_KINDS, RunFolderError, load_summary
 
 AXES = ("Ix", "Iy", "Iz")
@@ -38,6 +39,7 @@ def _entry(run_dir: str) -> dict[str, Any]:
         if not isinstance(e, dict) or bad or not isinstance(e.get("role"), (str, type(None))):
             what = f"{bad[0]!r} should be three numbers or nulls" if bad else "should be an object with a text role"
             raise RunFolderError(f"{Path(run_dir) / SUMMARY}: not a quadadapt run summary: estimator {str(name)[:40]!r} {what}")
+    s["events"] = checked_events(s, str(Path(run_dir) / SUMMARY))
     return _run_entry(run_dir, s)
 
 
@@ -78,6 +80,14 @@ def _run_entry(run_dir: str, s: dict[str, Any]) -> dict[str, Any]:
         "estimators": {name: {"role": e.get("role"), "error_pct": e.get("error_pct"),
                               "time_within_2pct_s": e.get("time_within_2pct_s"), "covers_truth": e.get("covers_truth")}
                        for name, e in (s.get("estimators") or {}).items()},
+        # Mid-flight events as the run's summary reports them (results/events.py): what, when, the
+        # truth after and each estimator's re-convergence; [] for a flight without events.
+        "events": [{"applied_at_s": e["applied_at_s"], "type": e["type"], "what": e.get("what") or e["type"].replace("_", " "),
+                    "inertia_true_after_kg_m2": e["inertia_true_kg_m2"],
+                    "peak_position_error_after_m": e.get("peak_position_error_after_m"),
+                    "time_to_reconverge_2pct_s": {n: (v or {}).get("time_to_reconverge_2pct_s")
+                                                  for n, v in (e.get("estimators") or {}).items()}}
+                   for e in s["events"]],
     }
 
 
@@ -156,22 +166,34 @@ def render(result: dict[str, Any], fmt: str) -> str:
         lines += _table(header, rows, md)
         w1 = r["w1"]
         fmt3 = lambda xs: "[" + ", ".join(_n(x, "+.3f") for x in xs) + "]"  # noqa: E731
-        lines.append(f"{'' if md else '  '}Ŵ1 {fmt3(w1['estimate'])} vs true {fmt3(w1['true'])}; implied by the inertia estimate {fmt3(w1['implied_by_inertia_estimate'])}")
-        lines.append(f"{'' if md else '  '}position RMSE {_n(r['position_rmse_m'], '.4f')} m")
+        w1_line = f"Ŵ1 {fmt3(w1['estimate'])} vs true {fmt3(w1['true'])}; implied by the inertia estimate {fmt3(w1['implied_by_inertia_estimate'])}"
+        rmse_line = f"position RMSE {_n(r['position_rmse_m'], '.4f')} m"
+        # In markdown a line right under a table is read as one more row: each is its own paragraph.
+        lines += ["", w1_line, "", rmse_line] if md else [f"  {w1_line}", f"  {rmse_line}"]
         if len(r["estimators"]) > 1:
             rows = []
             for name, e in r["estimators"].items():
                 err = e["error_pct"] or [None] * 3
                 t2 = e["time_within_2pct_s"] or [None] * 3
                 rows.append([name, e["role"] or "", *(_n(x, "+.3f") for x in err), *(_fmt_t(x) for x in t2)])
-            lines += _table(["estimator", "role", "Ix error %", "Iy error %", "Iz error %", "Ix t±2 % (s)", "Iy t±2 % (s)",
-                             "Iz t±2 % (s)"], rows, md)
+            lines += ([""] if md else []) + _table(["estimator", "role", "Ix error %", "Iy error %", "Iz error %", "Ix t±2 % (s)",
+                                                  "Iy t±2 % (s)", "Iz t±2 % (s)"], rows, md)
+        if r["events"]:
+            # The table run's summary holds (results/events.py), as `quadadapt run` prints it line by line.
+            header_e, rows_e = event_table([{**e, "inertia_true_kg_m2": e["inertia_true_after_kg_m2"],
+                                              "estimators": {n: {"time_to_reconverge_2pct_s": v}
+                                                             for n, v in e["time_to_reconverge_2pct_s"].items()}}
+                                             for e in r["events"]])
+            lines += ["", "events (re-convergence within 2 % of the truth after each):"] if md else ["  events:"]
+            lines += ([""] if md else []) + _table(header_e, rows_e, md)
+        if md and r["warnings"]:
+            lines.append("")
         for w in r["warnings"]:
             lines.append(f"{'- ' if md else '  '}warning: {w}")
         lines.append("")
     if result["baselines"]:
         variants = ["adaptive", "fixed-nominal", "fixed-true"]
-        lines.append("### Tracking by controller variant" if md else "tracking by controller variant")
+        lines += ["### Tracking by controller variant", ""] if md else ["tracking by controller variant"]
         rows = []
         for b in result["baselines"]:
             for key, label in (("position_rmse_m", "position RMSE (m)"), ("rate_error_rms_rad_s", "rate error RMS (rad/s)")):
@@ -179,11 +201,12 @@ def render(result: dict[str, Any], fmt: str) -> str:
         lines += _table(["scenario", "metric", *variants], rows, md) + [""]
     st = result["statistics"]
     if st.get("adaptive_runs", 0) > 1:
-        lines.append("### Over the adaptive runs" if md else f"over the {st['adaptive_runs']} adaptive runs")
+        lines += ["### Over the adaptive runs", ""] if md else [f"over the {st['adaptive_runs']} adaptive runs"]
         rows = [[a, _n(st['abs_error_pct'][a]['median'], ".2f"), _n(st['abs_error_pct'][a]['worst'], ".2f"),
                  _n(st['abs_offline_error_pct'][a]['median'], ".2f"), _n(st['abs_offline_error_pct'][a]['worst'], ".2f"),
                  f"{100 * st['converged_fraction'][a]:.0f} %"] for a in AXES]
         lines += _table(["axis", "|error| median %", "worst %", "offline median %", "worst %", "converged"], rows, md)
+        lines += [""] if md else []
         lines.append(f"position RMSE median {_n(st['position_rmse_m']['median'], '.4f')} m, worst {_n(st['position_rmse_m']['worst'], '.4f')} m")
     return "\n".join(lines).rstrip() + "\n"
 

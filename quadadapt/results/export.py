@@ -68,7 +68,7 @@ def export_log(run_dir: str | Path, fmt: str = "csv", out: str | Path | None = N
             import pyarrow as pa
             import pyarrow.parquet as pq
         except ImportError:
-            raise QuadadaptError("export: parquet needs pyarrow; pip install -e '.[parquet]' (or use --format csv)") from None
+            raise QuadadaptError("export: parquet needs pyarrow; pip install 'quadadapt[parquet]' (or use --format csv)") from None
     columns = flat_columns(load_log(run))
     names = list(columns)
     rows = len(columns["t_s"])

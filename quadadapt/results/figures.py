@@ -9,6 +9,12 @@ Style (:mod:`style`): one hue per axis; the reference (desired, true, after the 
 same hue, dashed, thinner and drawn on top of the actual line; units in every label; legends
 outside the axes; constrained layout; no offset notation; y ranges on the steady part (the first
 0.5 s left out of the range unless ``include_transient``); the 3D path with equal axes.
+
+A plant that changes in flight (events: a payload drop, an inertia step) is drawn against the
+truth the log carries at each sample (``true_inertia_kg_m2``), and its errors are taken against
+that truth, not the vehicle at the end. Every event applied after the start is marked on every
+time axis (a vertical line, and its label on the top axes of the figure). Inertia axes are
+scaled (``Ix (×10⁻³ kg·m²)``, ticks 9.75) so that the ticks read as numbers, not as 0.00975.
 """
 
 from __future__ import annotations
@@ -22,6 +28,8 @@ import numpy as np
 
 from quadadapt.errors import OutputError, QuadadaptError
 from quadadapt.results import style
+from quadadapt.results.analysis import w1_from_inertia
+from quadadapt.results.events import checked_events, event_label
 from quadadapt.results.outputs import atomic_path, check_folder_target, mark_folder, write_text_atomic
 from quadadapt.results.run_folder import load_log, load_summary
 
@@ -39,13 +47,16 @@ RC = {
 }
 ACTUAL_KW = {"lw": 1.8, "zorder": 2}
 REFERENCE_KW = {"lw": 1.1, "ls": (0, (4, 2)), "zorder": 3}
+EVENT_KW = {"color": style.mpl(style.EVENT_RGB), "lw": 0.9, "ls": (0, (1, 1.5)), "zorder": 5}
+EVENT_GID = "event"  # the gid of an event's marker line and label (a test finds them by it)
+SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 
 
 def _pyplot():
     try:
         import matplotlib
     except ImportError:
-        raise QuadadaptError("figures: matplotlib is not installed; pip install -e '.[figures]'") from None
+        raise QuadadaptError("figures: matplotlib is not installed; pip install 'quadadapt[figures]'") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -87,14 +98,64 @@ def _three(plt, t, actual, desired, labels, unit, title, include_transient, desi
 SUMMARY_FIELDS = ("inertia_true_kg_m2", "w1_true", "offline_inertia_kg_m2", "status", "diverged_at_s")
 LOG_COLUMNS = ("t_s", "nu_rad_s", "nu_d_rad_s", "euler_rad", "eta_d_filtered_rad", "pos_m", "pos_d_m", "w1_hat",
                "w2_hat_kg_m2", "tau_cmd_nm", "wrench_achieved", "e_rad_s")
+TRUTH_COLUMN = "true_inertia_kg_m2"  # the truth over time; logged where the flight has plant I/O (sensors, delays, events)
 MIN_DPI, MAX_DPI = 10, 600  # 600 dpi is print resolution: a 7 in figure is 4200 px wide (about 60 MB to draw)
 
 
 def read_run(run_dir: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """The summary and log of a run folder, as the figures need them (one error line otherwise)."""
+    """The summary and log of a run folder, as the figures need them (one error line otherwise).
+    The log's truth over time is read where it has one."""
     summary = load_summary(run_dir, SUMMARY_FIELDS)
-    log = load_log(run_dir, require=LOG_COLUMNS, columns=LOG_COLUMNS, min_samples=2)
+    checked_events(summary, str(Path(run_dir) / "summary.json"))
+    log = load_log(run_dir, require=LOG_COLUMNS, columns=(*LOG_COLUMNS, TRUTH_COLUMN), min_samples=2)
     return summary, log
+
+
+def truth_series(summary: dict[str, Any], log: dict[str, np.ndarray]) -> np.ndarray:
+    """The true principal inertia (n, 3) in kg·m² at each logged sample: the log's own column
+    where it has one (it changes at events), else the summary's constant truth."""
+    column = log.get(TRUTH_COLUMN)
+    if column is not None and column.shape == (len(log["t_s"]), 3):
+        return np.asarray(column, dtype=float)
+    return np.broadcast_to(np.asarray(summary["inertia_true_kg_m2"], dtype=float), (len(log["t_s"]), 3)).copy()
+
+
+def _scaled_axis(ax, name: str, unit: str) -> int:
+    """Label ``ax``'s y axis ``name (×10⁻ⁿ unit)`` and write its ticks scaled by 10ⁿ (9.75, not
+    0.00975), the data left in SI units; n is a multiple of 3 chosen from the y range (0: no
+    scaling). Returns the exponent."""
+    from matplotlib.ticker import FuncFormatter
+
+    lo, hi = ax.get_ylim()
+    top = max(abs(lo), abs(hi))
+    exp = 3 * int(np.floor(np.log10(top) / 3)) if np.isfinite(top) and top > 0 else 0
+    if exp == 0:
+        ax.set_ylabel(f"{name} ({unit})")
+        return 0
+    scale = 10.0 ** -exp
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v * scale:.6g}"))
+    ax.set_ylabel(f"{name} (×10{str(exp).translate(SUPERSCRIPT)} {unit})")
+    return exp
+
+
+def _mark_events(fig, axes, events: list[dict[str, Any]], t: np.ndarray) -> None:
+    """A vertical line at each event applied after the first sample on every axes of ``axes``,
+    and its label (what, when) inside the top axes, on the side of the line with more room. An
+    event at the first sample is part of the vehicle the flight starts with: nothing changes there."""
+    if len(t) < 2:
+        return
+    t0, t1 = float(t[0]), float(t[-1])
+    for e in events:
+        te = float(e["applied_at_s"])
+        if not t0 + 1e-9 < te <= t1:
+            continue
+        for k, ax in enumerate(axes):
+            ax.axvline(te, gid=EVENT_GID, **EVENT_KW)
+            if k == 0:
+                right = te <= 0.5 * (t0 + t1)
+                ax.text(te + (1 if right else -1) * 0.01 * (t1 - t0), 0.96, event_label(e), transform=ax.get_xaxis_transform(),
+                        ha="left" if right else "right", va="top", fontsize=7, color=EVENT_KW["color"], gid=EVENT_GID,
+                        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8}, zorder=6)
 
 
 def build_figures(run_dir: str | Path, include_transient: bool = False,
@@ -102,6 +163,7 @@ def build_figures(run_dir: str | Path, include_transient: bool = False,
     """Every figure of a run folder, as matplotlib figures (not saved). A flight that diverged
     is drawn as far as it flew; a value the summary leaves undefined (null) is left out."""
     summary, log = data if data is not None else read_run(run_dir)
+    summary = {**summary, "events": checked_events(summary, str(Path(run_dir) / "summary.json"))}
     plt = _pyplot()
     plt.rcParams.update(RC)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
@@ -132,19 +194,23 @@ def _finite_limits(values: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
 def _draw(plt, summary: dict[str, Any], log: dict[str, np.ndarray], include_transient: bool) -> dict[str, Any]:
     t = log["t_s"]
     log = {k: _plottable(v) for k, v in log.items()}
-    true_i = _plottable(summary["inertia_true_kg_m2"])
-    true_w1 = _plottable(summary["w1_true"])
+    true_i = _plottable(truth_series(summary, log))   # (n, 3): the truth at each sample
+    true_w1 = w1_from_inertia(true_i.T).T             # W1 of that truth, paper (3)
+    changing = bool(np.any(np.ptp(true_i, axis=0) > 0)) if len(true_i) else False
+    at_t = " (truth at each t)" if changing else ""
     offline = _plottable(summary["offline_inertia_kg_m2"])  # NaN where no fit was possible
     tr = include_transient
     figs = {
         "fig1_body_rates": _three(plt, t, log["nu_rad_s"], log["nu_d_rad_s"], ("p", "q", "r"), "rad/s", "Fig. 1: body rates p, q, r", tr),
         "fig2_attitude": _three(plt, t, log["euler_rad"], log["eta_d_filtered_rad"], ("φ", "θ", "ψ"), "rad", "Fig. 2: attitude φ, θ, ψ", tr),
         "fig3_position": _three(plt, t, log["pos_m"], log["pos_d_m"], AXES_XYZ, "m", "Fig. 3: position x, y, z", tr),
-        "fig5_w1_error": _three(plt, t, log["w1_hat"] - true_w1, None, ("w̃1_x", "w̃1_y", "w̃1_z"), "1", "Fig. 5: estimation error w̃1 = Ŵ1 − W1", tr),
-        "fig6_w2_error": _three(plt, t, log["w2_hat_kg_m2"] - true_i, None, ("w̃2_x", "w̃2_y", "w̃2_z"), "kg·m²", "Fig. 6: estimation error w̃2 = Ŵ2 − W2⁻¹", tr),
+        "fig5_w1_error": _three(plt, t, log["w1_hat"] - true_w1, None, ("w̃1_x", "w̃1_y", "w̃1_z"), "1", f"Fig. 5: estimation error w̃1 = Ŵ1 − W1{at_t}", tr),
+        "fig6_w2_error": _three(plt, t, log["w2_hat_kg_m2"] - true_i, None, ("w̃2_x", "w̃2_y", "w̃2_z"), "kg·m²", f"Fig. 6: estimation error w̃2 = Ŵ2 − W2⁻¹{at_t}", tr),
         "fig7_torque": _three(plt, t, log["tau_cmd_nm"], log["wrench_achieved"][:, 1:], ("τp", "τq", "τr"), "N·m", "Fig. 7: torque τ, commanded and after the mixer", tr,
                               desired_label="after mixer", desired_is_reference=False, actual_label="commanded"),
     }
+    for ax, name in zip(figs["fig6_w2_error"].axes, ("w̃2_x", "w̃2_y", "w̃2_z")):
+        _scaled_axis(ax, name, "kg·m²")
     fig, axes = plt.subplots(2, 1, sharex=True, figsize=(7, 5), layout="constrained")
     err = log["pos_d_m"] - log["pos_m"]
     for i, a in enumerate(AXES_XYZ):
@@ -175,9 +241,10 @@ def _draw(plt, summary: dict[str, Any], log: dict[str, np.ndarray], include_tran
         ax.set_ylim(lo[1] - pad, hi[1] + pad)
         ax.set_zlim(lo[2] - pad, hi[2] + pad)
         ax.set_box_aspect(tuple(span + 2 * pad), zoom=0.82)  # equal axes: one metre is as long on each axis; zoomed out so the z label fits
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    ax.set_zlabel("z (m)")
+    # Labels padded clear of the tick labels (at the default pad "x (m)" sits on the "0.0" tick).
+    ax.set_xlabel("x (m)", labelpad=12)
+    ax.set_ylabel("y (m)", labelpad=12)
+    ax.set_zlabel("z (m)", labelpad=8)
     ax.legend(loc="upper left")
     fig.suptitle("Fig. 8: path in 3D (equal axes)")
     figs["fig8_path_3d"] = fig
@@ -187,19 +254,23 @@ def _draw(plt, summary: dict[str, Any], log: dict[str, np.ndarray], include_tran
         c = style.mpl(style.AXIS_RGB[i])
         ax.plot(t, log["w2_hat_kg_m2"][:, i], color=c, label=f"{name} estimate (kg·m²)", **ACTUAL_KW)
         references = []
-        if np.isfinite(true_i[i]):
-            ax.axhline(true_i[i], color=style.mpl(style.lighter(style.AXIS_RGB[i], 0.4)), label=f"{name} true (kg·m²)", **REFERENCE_KW)
-            references.append(np.array([true_i[i]]))
+        if np.isfinite(true_i[:, i]).any():  # the logged truth, stepping where events change the plant
+            ax.plot(t, true_i[:, i], color=style.mpl(style.lighter(style.AXIS_RGB[i], 0.4)), label=f"{name} true (kg·m²)",
+                    drawstyle="steps-post", **REFERENCE_KW)
+            references.append(true_i[:, i])
         if np.isfinite(offline[i]):  # no offline fit (too little excitation, or a flight cut short): no line
             ax.axhline(offline[i], color="0.35", ls=":", lw=1.0, zorder=4, label=f"{name} offline LS (kg·m²)")
             references.append(np.array([offline[i]]))
-        ax.set_ylabel(f"{name} (kg·m²)")
         ax.grid(True, alpha=0.3)
         _steady(ax, t, [log["w2_hat_kg_m2"][:, i]], tr, references)
+        _scaled_axis(ax, name, "kg·m²")
         _legend_outside(ax)
     axes[-1].set_xlabel("t (s)")
     fig.suptitle("Inertia: estimated against true")
     figs["fig9_inertia"] = fig
+    for name, fig in figs.items():
+        if name != "fig8_path_3d":  # every time figure
+            _mark_events(fig, fig.axes, summary["events"], t)
     if summary.get("status") == "diverged" and summary.get("diverged_at_s") is not None:
         for fig in figs.values():  # a cut-short flight says so on every figure
             fig.suptitle(f"{fig.get_suptitle()} (diverged at t = {summary['diverged_at_s']:.3f} s)")
@@ -238,6 +309,27 @@ def text_outside_canvas(fig) -> list[str]:
         ext = text.get_window_extent(renderer)
         if ext.x0 < box.x0 - 0.5 or ext.y0 < box.y0 - 0.5 or ext.x1 > box.x1 + 0.5 or ext.y1 > box.y1 + 0.5:
             bad.append(text.get_text())
+    return bad
+
+
+def labels_over_ticks(fig) -> list[str]:
+    """The axis labels of a figure whose box overlaps a drawn tick label of the same axes (the
+    3D axes' "x (m)" on a tick, say)."""
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    drawn = {id(x) for x in _drawn_texts(fig)}
+    bad = []
+    for ax in fig.axes:
+        axes = list(getattr(ax, "_axis_map", {}).values())
+        ticks = [x.get_window_extent(renderer) for axis in axes for tick in axis.get_major_ticks()
+                 for x in (tick.label1, tick.label2) if id(x) in drawn]
+        for axis in axes:
+            label = axis.label
+            if not label.get_visible() or not label.get_text().strip():
+                continue
+            box = label.get_window_extent(renderer)
+            if any(box.overlaps(tb) for tb in ticks):
+                bad.append(label.get_text())
     return bad
 
 
@@ -283,7 +375,8 @@ def make_figures(run_dir: str | Path, formats: tuple[str, ...] | list[str] = ("p
                     if hasattr(ax, "get_zlim"):
                         entry["zlim"] = list(map(float, ax.get_zlim()))
                     entries.append(entry)
-                manifest["figures"][name] = {"file": files[0], "files": files, "axes": entries, "text_outside_canvas": clipped}
+                manifest["figures"][name] = {"file": files[0], "files": files, "axes": entries, "text_outside_canvas": clipped,
+                                           "labels_over_ticks": labels_over_ticks(fig)}
     finally:
         for fig in figs.values():
             plt.close(fig)

@@ -160,7 +160,7 @@ def render_video(run_dir: str | Path, out: str | Path, fps: float = 30.0, speed:
     try:
         import imageio.v2 as imageio
     except ImportError:
-        raise QuadadaptError("video: imageio is not installed; pip install -e '.[video]'") from None
+        raise QuadadaptError("video: imageio is not installed; pip install 'quadadapt[video]'") from None
     import mujoco
 
     _headless_gl()
@@ -180,7 +180,7 @@ def render_video(run_dir: str | Path, out: str | Path, fps: float = 30.0, speed:
                 writer = imageio.get_writer(str(tmp), **kwargs)
             except Exception as exc:  # noqa: BLE001 - imageio's plugins raise many types
                 raise QuadadaptError(f"video: cannot write {out} ({' '.join(str(exc).split())[:200]}); MP4 needs imageio-ffmpeg "
-                                     f"(pip install -e '.[video]')") from None
+                                     f"(pip install 'quadadapt[video]')") from None
             try:
                 with writer:
                     for k, t in enumerate(times):

@@ -17,10 +17,16 @@ TRANSIENT_S = 0.5
 
 # Tableau-like hues, colour-blind safe enough and distinct on dark and light backgrounds.
 AXIS_RGB = ((228, 26, 28), (77, 175, 74), (55, 126, 184))  # x/p/φ/Ix: red, y/q/θ/Iy: green, z/r/ψ/Iz: blue
-ROTOR_RGB = ((152, 78, 163), (255, 127, 0), (166, 86, 40), (247, 129, 191))
+# Okabe & Ito (2008), the colour-blind-safe qualitative palette: orange, sky blue, bluish green,
+# yellow, blue, vermillion, reddish purple.
+OKABE_ITO_RGB = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (240, 228, 66), (0, 114, 178), (213, 94, 0), (204, 121, 167))
+# Rotors 1-4: four hues apart from each other under every common colour-vision deficiency (the
+# earlier purple/pink and orange/brown pairs were not).
+ROTOR_RGB = (OKABE_ITO_RGB[0], OKABE_ITO_RGB[1], OKABE_ITO_RGB[2], OKABE_ITO_RGB[6])
 # Shadow estimators beside the control-role one (drawn in the axis hue): hues no axis uses.
 ESTIMATOR_RGB = ((152, 78, 163), (255, 127, 0), (166, 86, 40), (247, 129, 191), (23, 190, 207), (188, 189, 34))
 NEUTRAL_RGB = (150, 150, 150)
+EVENT_RGB = (40, 40, 40)  # an event's marker and label: near black, a hue no series uses
 FLOWN_RGB = (255, 90, 60)
 DESIRED_RGB = (80, 160, 255)
 SETPOINT_RGB = (40, 220, 255)

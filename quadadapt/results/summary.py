@@ -208,7 +208,7 @@ def build_summary(result: FlightResult) -> dict[str, Any]:
         "estimators": estimators,
         "warnings": warnings,
         "expectations": expectations,
-        **({"events": event_report(result.events, log, scenario.simulation.duration_s)} if result.events else {}),
+        **({"events": event_report(result.events, log, scenario.simulation.duration_s, tuple(scenario.events))} if result.events else {}),
     })
 
 
@@ -254,6 +254,14 @@ def _fmt(value: Any, spec: str) -> str:
     return format(value, spec)
 
 
+def _value(value: Any) -> str:
+    """An expectation's value as a reader wants it: four significant digits for a number (the
+    limits are given with at most that many), the text otherwise."""
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)
+
+
 def format_table(summary: dict[str, Any], recording: str | None) -> str:
     """The short table ``quadadapt run`` ends with."""
     lines = [f"scenario {summary['scenario']}: {summary['status']}"
@@ -277,14 +285,14 @@ def format_table(summary: dict[str, Any], recording: str | None) -> str:
     for event in summary.get("events", []):  # issue 11: per event, the control role's re-convergence
         control = event["estimators"].get("control", {})
         again = control.get("time_to_reconverge_2pct_s")
-        lines.append(f"event {event['type']} at {event['applied_at_s']:.3f} s: "
+        lines.append(f"event {event.get('what') or event['type']} at {event['applied_at_s']:.3f} s: "
                      + (f"re-converged within 2 % in {again:.2f} s" if again is not None else "not back within 2 %")
                      + f", peak position error after {_fmt(event['peak_position_error_after_m'], '.3f')} m")
     for warning in summary.get("warnings", []):
         lines.append(f"warning: {warning}")
     failed = [e for e in summary["expectations"] if not e["passed"]]
     for e in failed:
-        lines.append(f"FAILED expectation {e['name']}: value {e['value']}")
+        lines.append(f"FAILED expectation {e['name']}: value {_value(e['value'])}")
     if not failed:
         lines.append(f"all {len(summary['expectations'])} expectations hold")
     if recording:

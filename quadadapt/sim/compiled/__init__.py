@@ -202,11 +202,20 @@ def requested_path(path: str | None) -> str:
 _NOTED: set[str] = set()
 
 
+# The optional stages of a flight (``Flight.optional_stages``) the compiled path lacks, which a
+# reader knows as realism; the note names them in plain words, not by the stage's code name ("io").
+REALISM_STAGES = frozenset({"io", "sensors", "wind", "events", "disturbances"})
+REALISM_NOTE = "realism (sensors, delays, wind or events) is not compiled yet"
+
+
 def note(reason: str) -> None:
     """The one-line note of a fallback, once per reason and process."""
     if reason not in _NOTED:
         _NOTED.add(reason)
-        print(f"note: Python control path ({reason})", file=sys.stderr)
+        if reason.removeprefix("unsupported configuration: ") in REALISM_STAGES:
+            print(f"note: Python control path: {REALISM_NOTE}", file=sys.stderr)
+        else:
+            print(f"note: Python control path ({reason})", file=sys.stderr)
 
 
 def choose(path: str | None, unsupported: str | None) -> str:
