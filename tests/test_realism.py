@@ -186,7 +186,7 @@ def test_payload_event_truth_equals_the_model_and_the_summary():
     assert "control" in ev["estimators"] and ev["peak_position_error_after_m"] > 0
     from quadadapt.results.summary import format_table
 
-    assert "event payload at 0.300 s: " in format_table(summary, None)
+    assert "event payload drop at 0.300 s: " in format_table(summary, None)  # what happened, from the scenario
 
 
 def _momentum(m, d):

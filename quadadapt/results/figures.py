@@ -195,7 +195,7 @@ def _draw(plt, summary: dict[str, Any], log: dict[str, np.ndarray], include_tran
     t = log["t_s"]
     log = {k: _plottable(v) for k, v in log.items()}
     true_i = _plottable(truth_series(summary, log))   # (n, 3): the truth at each sample
-    true_w1 = w1_from_inertia(true_i.T).T             # W1 of that truth, paper (3)
+    true_w1 = _plottable(w1_from_inertia(true_i.T).T)  # W1 of that truth, paper (3)
     changing = bool(np.any(np.ptp(true_i, axis=0) > 0)) if len(true_i) else False
     at_t = " (truth at each t)" if changing else ""
     offline = _plottable(summary["offline_inertia_kg_m2"])  # NaN where no fit was possible
@@ -247,6 +247,7 @@ def _draw(plt, summary: dict[str, Any], log: dict[str, np.ndarray], include_tran
     ax.set_zlabel("z (m)", labelpad=8)
     ax.legend(loc="upper left")
     fig.suptitle("Fig. 8: path in 3D (equal axes)")
+    _clear_of_ticks(fig, ax)
     figs["fig8_path_3d"] = fig
 
     fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 6), layout="constrained")
@@ -331,6 +332,14 @@ def labels_over_ticks(fig) -> list[str]:
             if any(box.overlaps(tb) for tb in ticks):
                 bad.append(label.get_text())
     return bad
+
+
+def _clear_of_ticks(fig, ax, step: float = 3.0, most: float = 40.0) -> None:
+    """Pad each axis label of a 3D axes away from its tick labels until they no longer overlap
+    (where the labels land depends on the view and on the tick texts, so no one pad fits all)."""
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        while axis.labelpad < most and axis.label.get_text() in labels_over_ticks(fig):
+            axis.labelpad += step
 
 
 def make_figures(run_dir: str | Path, formats: tuple[str, ...] | list[str] = ("png",), dpi: int = 200,
