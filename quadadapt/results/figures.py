@@ -140,7 +140,7 @@ def _scaled_axis(ax, name: str, unit: str) -> int:
 
 def _mark_events(fig, axes, events: list[dict[str, Any]], t: np.ndarray) -> None:
     """A vertical line at each event applied after the first sample on every axes of ``axes``,
-    and its label (what, when) inside the top axes, on the side of the line with more room. An
+    and its label (what, when) just above the top axes, over the line. An
     event at the first sample is part of the vehicle the flight starts with: nothing changes there."""
     if len(t) < 2:
         return
@@ -152,10 +152,11 @@ def _mark_events(fig, axes, events: list[dict[str, Any]], t: np.ndarray) -> None
         for k, ax in enumerate(axes):
             ax.axvline(te, gid=EVENT_GID, **EVENT_KW)
             if k == 0:
-                right = te <= 0.5 * (t0 + t1)
-                ax.text(te + (1 if right else -1) * 0.01 * (t1 - t0), 0.96, event_label(e), transform=ax.get_xaxis_transform(),
-                        ha="left" if right else "right", va="top", fontsize=7, color=EVENT_KW["color"], gid=EVENT_GID,
-                        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8}, zorder=6)
+                where = (te - t0) / (t1 - t0)  # near an end the label leans inward, clear of the tick labels
+                ha = "left" if where < 0.15 else "right" if where > 0.85 else "center"
+                # Above the top axes, over its line: the label covers no data (constrained layout makes room).
+                ax.text(te, 1.01, event_label(e), transform=ax.get_xaxis_transform(), ha=ha, va="bottom",
+                        fontsize=7, color=EVENT_KW["color"], gid=EVENT_GID, clip_on=False)
 
 
 def build_figures(run_dir: str | Path, include_transient: bool = False,
