@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import colorsys
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -203,12 +204,21 @@ def test_compare_markdown_keeps_every_line_out_of_the_tables(drop_run, capsys):
     blocks = _md_blocks(text)
     tables = [b for b in blocks if b[0].startswith("|")]
     assert len(tables) == 3  # the axes, the estimators, the events
-    for b in tables:  # a table block holds only table rows: nothing falls into it
+    for b in tables:  # a table block holds only table rows, each with the header's columns: nothing falls into it
         assert all(line.startswith("|") and line.endswith("|") for line in b), b
+        assert len({len(re.findall(r"(?<!\\)\|", line)) for line in b}) == 1, b
     (w1,) = [b for b in blocks if b[0].startswith("Ŵ1")]
     assert len(w1) == 1
     (ev,) = [b for b in tables if "payload drop" in "".join(b)]
     assert "| 0.300 | payload drop |" in "".join(ev)
+
+
+def test_compare_markdown_escapes_bars_in_cells(drop_run, tmp_path):
+    """The statistics table's "|error| median %" header must not split into extra columns."""
+    result = compare([str(drop_run), str(drop_run)])
+    text = render(result, "markdown")
+    (header,) = [ln for ln in text.splitlines() if "median %" in ln]
+    assert "\\|error\\|" in header and len(re.findall(r"(?<!\\)\|", header)) == 7
 
 
 def test_failing_expectation_values_print_four_significant_digits():

@@ -213,8 +213,9 @@ def render(result: dict[str, Any], fmt: str) -> str:
 
 def _table(header: list[str], rows: list[list[str]], md: bool) -> list[str]:
     if md:
-        out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-        return out + ["| " + " | ".join(r) + " |" for r in rows]
+        cell = lambda x: x.replace("|", "\\|")  # noqa: E731  (a bar in a cell, as in "|error|", would split it)
+        out = ["| " + " | ".join(map(cell, header)) + " |", "|" + "---|" * len(header)]
+        return out + ["| " + " | ".join(map(cell, r)) + " |" for r in rows]
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(header)]
     fmt = "  ".join(f"{{:<{w}}}" for w in widths)
     return ["  " + fmt.format(*header)] + ["  " + fmt.format(*r) for r in rows]
