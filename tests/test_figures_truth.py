@@ -107,7 +107,7 @@ def test_every_time_axis_marks_the_drop_once_and_labels_it(drop):
             assert len(marks) == 1, name
             np.testing.assert_allclose(marks[0].get_xdata(), [te, te])
         labels = [tx.get_text() for ax in fig.axes for tx in ax.texts if tx.get_gid() == figures.EVENT_GID]
-        assert labels == ["payload drop 0.3 s"], (name, labels)
+        assert labels == ["payload drop at 0.3 s"], (name, labels)
     assert not _lines(figs["fig8_path_3d"].axes[0], figures.EVENT_GID)
 
 

@@ -82,9 +82,9 @@ def event_what(applied: dict[str, Any], section: Any = None) -> str:
 
 def event_label(event: dict[str, Any]) -> str:
     """The short label an event gets on a plot and in a table: what happened and when
-    ("payload drop 15 s"). Summaries written before ``what`` existed fall back to the type."""
+    ("payload drop at 15 s"). Summaries written before ``what`` existed fall back to the type."""
     what = event.get("what") or str(event.get("type", "event")).replace("_", " ")
-    return f"{what} {float(event['applied_at_s']):.4g} s"
+    return f"{what} at {float(event['applied_at_s']):.4g} s"
 
 
 def checked_events(summary: dict[str, Any], where: str) -> list[dict[str, Any]]:
