@@ -139,7 +139,7 @@ def test_a_file_a_symlink_and_a_path_under_a_file_are_refused(kind, inputs, tmp_
     (tmp_path / "link").symlink_to(real)
     before = _tree(tmp_path)
     for target, fragment in [(a_file, "not a folder"), (tmp_path / "link", "symbolic link"),
-                             (a_file / "sub", "cannot write")]:
+                             (a_file / "sub", "is a file, not a folder")]:
         _one_line_refusal(main(_command(kind, inputs, str(target))), capsys.readouterr(), fragment)
     assert _tree(tmp_path) == before
 

@@ -36,8 +36,8 @@ import mujoco.batch
 import numpy as np
 
 from quadadapt.config.sweepfile import DISTRIBUTIONS, RANDOM_KEYS, SWEEP_KEYS, is_sweep_file, load_sweep  # noqa: F401
-from quadadapt.errors import OutputError, ScenarioError
-from quadadapt.results.outputs import commit_folder, discard_folder, mark_folder, stage_folder
+from quadadapt.errors import ScenarioError
+from quadadapt.results.outputs import building_folder, mark_folder
 from quadadapt.scenario import Scenario, dump_scenario, parse_scenario
 
 
@@ -202,16 +202,8 @@ def run_sweep(
     ``info["interrupted"]`` names the signal."""
     out = Path(out_dir)
     full_logs = check_full_logs(sweep, full_logs)
-    tmp = staged if staged is not None else stage_folder(out, "sweep")
-    try:
+    with building_folder(out, "sweep", staged) as tmp:
         info = _fly_sweep(sweep, tmp, client, progress, measure_engine, full_logs)
-    except OSError as exc:
-        discard_folder(tmp)
-        raise OutputError(f"--out {out}: could not write the sweep folder: {exc.strerror or exc}") from None
-    except BaseException:
-        discard_folder(tmp)
-        raise
-    commit_folder(tmp, out, "sweep")
     return info
 
 

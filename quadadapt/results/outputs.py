@@ -236,6 +236,24 @@ def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--ou
         shutil.rmtree(old, ignore_errors=True)
 
 
+@contextlib.contextmanager
+def building_folder(out: str | Path, kind: str, staged: str | Path | None = None, flag: str = "--out") -> Iterator[Path]:
+    """Yield the hidden folder to build a ``kind`` folder in (``staged``, from
+    :func:`stage_folder`, or a new one); when the block ends normally it is committed onto
+    ``out`` (:func:`commit_folder`); on any exception it is removed and ``out`` is left as it
+    was, with OS errors as one :class:`OutputError` line."""
+    tmp = Path(staged) if staged is not None else stage_folder(out, kind, flag)
+    try:
+        yield tmp
+    except OSError as exc:
+        discard_folder(tmp)
+        raise OutputError(f"{flag} {out}: could not write the {kind} folder: {_oserror(exc)}") from None
+    except BaseException:
+        discard_folder(tmp)
+        raise
+    commit_folder(tmp, out, kind, flag)
+
+
 def discard_folder(tmp: str | Path) -> None:
     """Remove a temporary folder from :func:`stage_folder` (nothing else is ever removed)."""
     shutil.rmtree(tmp, ignore_errors=True)

@@ -24,7 +24,6 @@ import json
 import math
 import os
 import re
-import shutil
 import struct
 import zipfile
 import zlib
@@ -33,8 +32,8 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
-from quadadapt.errors import OutputError, QuadadaptError
-from quadadapt.results.outputs import commit_folder, stage_folder
+from quadadapt.errors import QuadadaptError
+from quadadapt.results.outputs import building_folder, discard_folder, stage_folder
 from quadadapt.scenario import Scenario, dump_scenario
 from quadadapt.sim.flight import Flight, FlightResult
 from quadadapt.results.summary import build_summary
@@ -55,9 +54,7 @@ def prepare_output(out_dir: str | Path) -> Path:
 def write_run_folder(result: FlightResult, out_dir: str | Path, tmp: Path | None = None) -> dict[str, Any]:
     """Write a finished, diverged or interrupted flight to ``out_dir`` (through ``tmp``, from
     :func:`prepare_output`, or a new one); returns its summary."""
-    out = Path(out_dir)
-    tmp = tmp if tmp is not None else prepare_output(out)
-    try:
+    with building_folder(out_dir, "run", tmp) as tmp:
         (tmp / SCENARIO).write_text(dump_scenario(result.scenario))
         (tmp / MODEL).write_text(result.vehicle.to_xml())
         np.savez_compressed(tmp / LOG, **result.log)
@@ -70,14 +67,7 @@ def write_run_folder(result: FlightResult, out_dir: str | Path, tmp: Path | None
             files["recording"] = RECORDING
         summary["files"] = files
         (tmp / SUMMARY).write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        commit_folder(tmp, out, "run")  # checks the target again: it may have changed during the flight
-    except OSError as exc:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise OutputError(f"{out}: could not write the run folder: {_oserror(exc)}") from None
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return summary
+    return summary  # committed on leaving the block; the target is checked again there
 
 
 def run_scenario(scenario: Scenario, out_dir: str | Path, progress: Callable[[float], None] | None = None) -> dict[str, Any]:
@@ -87,7 +77,7 @@ def run_scenario(scenario: Scenario, out_dir: str | Path, progress: Callable[[fl
     try:
         result = Flight(scenario).run(progress)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        discard_folder(tmp)
         raise
     return write_run_folder(result, out_dir, tmp)
 
