@@ -308,9 +308,12 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
               f"what was flown is written to {out} (scoreboard.json: status interrupted, no scores)", file=sys.stderr)
         return EXIT_SIGTERM if board["run"]["interrupted"] == "SIGTERM" else EXIT_SIGINT
     print((out / "scoreboard.md").read_text())
-    figures = f", figures {board['run']['figures_wall_time_s']:.1f} s" if "figures_wall_time_s" in board["run"] else ""
-    print(f"{board['run']['flights']} flights in {board['run']['wall_time_s']:.1f} s wall (flying and scores{figures}); "
-          f"scoreboard: {out / 'scoreboard.md'}")
+    r = board["run"]
+    steps = [("flying", "flying_wall_time_s"), ("scores", "scoring_wall_time_s"), ("flight folders", "writing_wall_time_s"),
+             ("figures", "figures_wall_time_s"), ("report", "report_wall_time_s")]
+    spent = ", ".join(f"{label} {r[key]:.1f} s" for label, key in steps if isinstance(r.get(key), (int, float)))
+    total = sum(r[key] for key in ("wall_time_s", "figures_wall_time_s", "report_wall_time_s") if isinstance(r.get(key), (int, float)))
+    print(f"{r['flights']} flights in {total:.1f} s wall ({spent}); scoreboard: {out / 'scoreboard.md'}; report: {out / 'report.html'}")
     if board["run"].get("interrupted"):  # while drawing the figures: the scores are complete
         return EXIT_SIGTERM if board["run"]["interrupted"] == "SIGTERM" else EXIT_SIGINT
     return EXIT_OK

@@ -286,7 +286,7 @@ def test_the_standard_suite_quick_end_to_end(tmp_path):
     lis = board["cases"]["lissajous/lag20"]
     assert lis["not_identifiable_axes"] == [] and lis["estimators"]["rls"]["final_error_pct"]["worst_median"] < 2.0
     assert lis["estimators"]["paper"]["role"] == "control" and lis["estimators"]["paper"]["tracking"]["seeds_with_baseline"] == 2
-    for name in ("scoreboard.md", "scoreboard.csv", "suite.yaml", "figures/heatmap.png", "figures/error-lissajous--lag20.png"):
+    for name in ("scoreboard.md", "scoreboard.csv", "suite.yaml", "figures/heatmap.png", "figures/errors.png", "report.html"):
         assert (out / name).is_file(), name
     resolved = yaml.safe_load((out / "suite.yaml").read_text())
     assert resolved["resolved"]["quick"] and resolved["overrides"]["simulation"]["duration_s"] == 2

@@ -18,15 +18,19 @@ per-flight summaries and error series. Output folder::
     scoreboard.json   every score, per case and estimator, and the overall numbers
     scoreboard.md     the results tables
     scoreboard.csv    one row per case and estimator
-    figures/          error against time per case (median and 10-90 % band over seeds, per
-                      estimator and axis), heatmap.png (case x estimator)
+    report.html       the result on one self-contained page: the headline (overall rows, best
+                      estimator per condition), the figures, the tables (sortable)
+    figures/          errors.png (error against time, every case as small multiples, one line
+                      per estimator), heatmap.png (case x estimator)
     suite.yaml        the suite as resolved (after --quick and --estimators)
     flights/NAME/     summary.json and scenario.yaml of every flight (quadadapt compare reads them)
 
 The folder is written whole and renamed into place, replacing an earlier benchmark folder (one
 with quadadapt's marker, :mod:`quadadapt.results.outputs`); any other existing folder is refused
-before anything flies. The scoreboard files are written before the figures; without matplotlib
-(``pip install 'quadadapt[figures]'``) the figures are left out with a note and the scores kept.
+before anything flies. The scores are computed from the summaries and error series already in
+memory, and the scoreboard files written before the figures; without matplotlib
+(``pip install 'quadadapt[figures]'``) the figures are left out with a note and the scores and the
+report kept. After the flying, a bar on a terminal shows the remaining steps.
 """
 
 from __future__ import annotations
@@ -36,6 +40,7 @@ import csv
 import dataclasses
 import json
 import math
+import sys
 import time
 from importlib import resources
 from pathlib import Path
@@ -526,54 +531,99 @@ def csv_rows(board: dict[str, Any]) -> list[dict[str, Any]]:
     return rows
 
 
-def figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Path) -> list[Path]:
-    """Error against time per case (one panel per estimator: median |error| per axis over seeds
-    with the 10-90 % band) and the case × estimator heat map of the worst-axis median error."""
+def error_curves(suite: Suite, results: list[dict], board: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Per case, what its error-against-time panel draws: ``t_s`` (T,), per estimator the median
+    over seeds of the worst identifiable axis's |error| (%) at each sample (all axes where none
+    is identifiable), and the times of the mid-flight events (s). Vectorised over the seeds."""
+    out: dict[str, dict[str, Any]] = {}
+    for case, c in board["cases"].items():
+        idx = [i for i, f in enumerate(suite.flights) if f["case"] == case and f["kind"] == "flight"]
+        mask = np.array([a not in c["not_identifiable_axes"] for a in scores.AXES])
+        mask = mask if mask.any() else ~mask
+        curves: dict[str, np.ndarray] = {}
+        t = np.zeros(0)
+        for name in suite.estimator_names:
+            series = [results[i]["series"] for i in idx if name in results[i]["series"]["error_pct"]]
+            if not series:
+                continue
+            n = min(len(s["t_s"]) for s in series)
+            t = np.asarray(series[0]["t_s"][:n], dtype=float)
+            err = np.abs(np.array([np.asarray(s["error_pct"][name][:n], dtype=float).reshape(n, 3) for s in series]))  # (seeds, T, 3)
+            err = np.clip(np.nan_to_num(err, nan=1e4, posinf=1e4), 1e-4, 1e4)
+            curves[name] = np.median(err[:, :, mask].max(axis=2), axis=0)
+        events = sorted({t_e for i in idx for t_e in scores.event_times(results[i]["summary"]) if t_e > 0})
+        out[case] = {"t_s": t, "curves": curves, "events_s": events, "identifiable": bool(c["identifiable_axes"]),
+                     "path": c["path"], "condition": c["condition"]}
+    return out
+
+
+def figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Path) -> dict[str, bytes]:
+    """Two figures, written to ``folder`` and returned as PNG bytes (for report.html):
+    ``errors.png``, every case's error against time as small multiples (rows: paths, columns:
+    conditions; one line per estimator), and ``heatmap.png``, the case x estimator heat map of
+    the worst-axis median final error. Drawn cheaply (fixed margins, no minor ticks, a modest
+    dpi): two figures instead of one per case keep them a small share of the campaign."""
+    import io
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+    from matplotlib.ticker import NullLocator
+
+    from quadadapt.results import style
 
     folder.mkdir(parents=True, exist_ok=True)
     names = suite.estimator_names
-    written = []
-    colours = ("tab:red", "tab:green", "tab:blue")
-    for case in board["cases"]:
-        idx = [i for i, f in enumerate(suite.flights) if f["case"] == case and f["kind"] == "flight"]
-        cols = min(3, len(names))
-        rows = math.ceil(len(names) / cols)
-        fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 2.8 * rows), sharex=True, sharey=True, squeeze=False)
-        for k, name in enumerate(names):
-            ax = axes[k // cols][k % cols]
-            series = [results[i]["series"] for i in idx if name in results[i]["series"]["error_pct"]]
-            if series:
-                n = min(len(s["t_s"]) for s in series)
-                t = np.asarray(series[0]["t_s"][:n])
-                err = np.abs(np.array([np.asarray(s["error_pct"][name][:n], dtype=float) for s in series]))  # (seeds, T, 3)
-                err = np.clip(np.nan_to_num(err, nan=1e4, posinf=1e4), 1e-4, 1e4)
-                for a in range(3):
-                    lo, med, hi = np.percentile(err[:, :, a], [10, 50, 90], axis=0)
-                    ax.fill_between(t, lo, hi, color=colours[a], alpha=0.2, linewidth=0)
-                    ax.plot(t, med, color=colours[a], linewidth=1.2, label=f"I{scores.AXES[a]}")
-            ax.axhline(scores.BAND_PCT, color="0.4", linestyle="--", linewidth=0.8)
-            ax.set_yscale("log")
-            role = board["cases"][case]["estimators"][name]["role"]
-            ax.set_title(f"{name} ({role})", fontsize=9)
-            if k % cols == 0:
-                ax.set_ylabel("|error| %")
-            if k // cols == rows - 1:
-                ax.set_xlabel("t s")
-        for k in range(len(names), rows * cols):
-            axes[k // cols][k % cols].axis("off")
-        axes[0][0].legend(fontsize=7, loc="upper right")
-        ni = board["cases"][case]["not_identifiable_axes"]
-        fig.suptitle(f"{case}: median and 10-90 % over {len(idx)} seeds" + (f"; not identifiable: {', '.join('I' + a for a in ni)}" if ni else ""),
-                     fontsize=10)
-        fig.tight_layout()
-        path = folder / f"error-{case.replace('/', '--')}.png"
-        fig.savefig(path, dpi=90)
+    hue = {n: style.mpl(style.RUN_RGB[k % len(style.RUN_RGB)]) for k, n in enumerate(names)}
+    images: dict[str, bytes] = {}
+
+    def save(fig, name: str, dpi: float) -> None:
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi)
         plt.close(fig)
-        written.append(path)
+        images[name] = buf.getvalue()
+        (folder / name).write_bytes(images[name])
+
+    # error against time, small multiples
+    curves = error_curves(suite, results, board)
+    paths = list(dict.fromkeys(v["path"] for v in curves.values()))
+    conds = list(dict.fromkeys(v["condition"] for v in curves.values()))
+    rows, cols = len(paths), len(conds)
+    w, h = 2.35 * cols + 0.9, 1.55 * rows + 1.1
+    fig, axes = plt.subplots(rows, cols, figsize=(w, h), sharex=True, sharey=True, squeeze=False)
+    fig.subplots_adjust(left=0.75 / w, right=1 - 0.1 / w, bottom=0.5 / h, top=1 - 0.75 / h, wspace=0.06, hspace=0.1)
+    for case, v in curves.items():
+        ax = axes[paths.index(v["path"])][conds.index(v["condition"])]
+        for name, y in v["curves"].items():
+            ax.plot(v["t_s"], y, color=hue[name], linewidth=1.1, alpha=1.0 if v["identifiable"] else 0.35, label=name)
+        ax.axhline(scores.BAND_PCT, color="0.35", linestyle="--", linewidth=0.7)
+        for te in v["events_s"]:
+            ax.axvline(te, color="0.2", linestyle=":", linewidth=0.9)
+            ax.text(te, 3e2, " event", fontsize=6.5, color="0.2", va="center")
+        if not v["identifiable"]:
+            ax.text(0.5, 0.92, "no identifiable axis", transform=ax.transAxes, ha="center", va="top", fontsize=7, color="0.3")
+    for r in range(rows):
+        for c in range(cols):
+            ax = axes[r][c]
+            ax.set_yscale("log")
+            ax.set_ylim(1e-2, 1e3)
+            ax.set_yticks([1e-2, 1e0, 1e2], ["0.01", "1", "100"])
+            ax.yaxis.set_minor_locator(NullLocator())  # minor log ticks cost most of the drawing time
+            ax.tick_params(labelsize=7, length=2.5)
+            if r == 0:
+                ax.set_title(conds[c], fontsize=8.5)
+            if c == 0:
+                ax.set_ylabel(f"{paths[r]}\n|error| (%)", fontsize=7.5)
+            if r == rows - 1:
+                ax.set_xlabel("t (s)", fontsize=7.5)
+    handles = [plt.Line2D([], [], color=hue[n], linewidth=2) for n in names]
+    fig.legend(handles, names, loc="upper center", ncol=len(names), fontsize=8, frameon=False, bbox_to_anchor=(0.5, 1 - 0.3 / h))
+    fig.suptitle(f"suite {board['suite']}: worst identifiable axis |error| (%), median over {len(board['seeds'])} seeds",
+                 fontsize=9.5, y=1 - 0.08 / h, va="top")
+    save(fig, "errors.png", 80)
+
     # heat map
     cases = list(board["cases"])
     grid = np.full((len(cases), len(names)), np.nan)
@@ -582,8 +632,6 @@ def figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Pa
             v = board["cases"][case]["estimators"][name]["final_error_pct"]["worst_median"]
             grid[r, c] = np.nan if v is None else v
     fig, ax = plt.subplots(figsize=(1.3 * len(names) + 3, 0.4 * len(cases) + 1.5))
-    from matplotlib.colors import LogNorm
-
     shown = np.ma.masked_invalid(np.clip(grid, 1e-3, 1e3))
     cmap = matplotlib.colormaps["RdYlGn_r"].with_extremes(bad="0.85")  # not identifiable: grey
     im = ax.imshow(shown, norm=LogNorm(vmin=1e-2, vmax=1e2), cmap=cmap, aspect="auto")
@@ -592,32 +640,28 @@ def figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Pa
             ax.text(c, r, "n.i." if np.isnan(grid[r, c]) else f"{grid[r, c]:.2g}", ha="center", va="center", fontsize=7)
     ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
     ax.set_yticks(range(len(cases)), cases)
-    fig.colorbar(im, ax=ax, label="worst identifiable axis |error| %, median over seeds")
+    fig.colorbar(im, ax=ax, label="worst identifiable axis |error| (%), median over seeds")
     ax.set_title(f"suite {board['suite']}: final error")
     fig.tight_layout()
-    path = folder / "heatmap.png"
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    written.append(path)
-    return written
+    save(fig, "heatmap.png", 90)
+    return images
 
 
 FIGURES_INSTALL = "pip install 'quadadapt[figures]'"
 
 
-def draw_figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Path) -> str | None:
-    """:func:`figures`, guarded: None when drawn, else one line saying why not (matplotlib not
-    installed: what to install; a figure that fails to draw: its error). Never raises for a
-    figure, so the scores already written are kept."""
+def draw_figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Path) -> tuple[dict[str, bytes], str | None]:
+    """:func:`figures`, guarded: the PNG bytes drawn and None, or what was drawn and one line
+    saying why not (matplotlib not installed: what to install; a figure that fails to draw: its
+    error). Never raises for a figure, so the scores already written are kept."""
     try:
-        figures(suite, results, board, folder)
+        return figures(suite, results, board, folder), None
     except ImportError as exc:
         if (exc.name or "").split(".")[0] == "matplotlib" or "matplotlib" in str(exc):
-            return f"figures not drawn: matplotlib is not installed ({FIGURES_INSTALL})"
-        return f"figures not drawn: {short_error(exc)}"
+            return {}, f"figures not drawn: matplotlib is not installed ({FIGURES_INSTALL})"
+        return {}, f"figures not drawn: {short_error(exc)}"
     except Exception as exc:  # noqa: BLE001 - a plotting failure must not lose the scores
-        return f"figures not drawn: {short_error(exc)}"
-    return None
+        return {}, f"figures not drawn: {short_error(exc)}"
 
 
 def short_error(exc: BaseException) -> str:
@@ -652,10 +696,38 @@ def run_benchmark(suite: Suite, out_dir: str | Path, *, client=None, progress: b
     return board
 
 
-def _run_into(suite: Suite, out: Path, client, progress: bool, make_figures: bool) -> dict[str, Any]:
-    started = time.perf_counter()
-    results, timing = fly(suite, client=client, progress=progress)
-    interrupted = timing.pop("interrupted")
+class StageBar:
+    """The campaign's steps after the flying (scores, flight folders, figures, report) as a
+    tqdm bar on stderr, only on a terminal (silent when piped), with each step's wall time."""
+
+    STEPS = ("scores", "flight folders", "figures", "report")
+
+    def __init__(self, enabled: bool) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=len(self.STEPS), file=sys.stderr, leave=False, disable=not (enabled and sys.stderr.isatty()),
+                        bar_format="{desc}: {n}/{total} steps |{bar}| [{elapsed}]", desc="benchmark")
+        self.times: dict[str, float] = {}
+        self._step: str | None = None
+        self._t0 = 0.0
+
+    def start(self, step: str) -> None:
+        self.done()
+        self._step, self._t0 = step, time.perf_counter()
+        self.bar.set_description(f"benchmark: {step}")
+
+    def done(self) -> None:
+        if self._step is not None:
+            self.times[self._step] = time.perf_counter() - self._t0
+            self.bar.update(1)
+            self._step = None
+
+    def close(self) -> None:
+        self.done()
+        self.bar.close()
+
+
+def _write_flights(suite: Suite, results: list[dict | None], out: Path) -> None:
     for f, r in zip(suite.flights, results):
         if r is None:
             continue
@@ -664,36 +736,62 @@ def _run_into(suite: Suite, out: Path, client, progress: bool, make_figures: boo
         (folder / "summary.json").write_text(json.dumps(r["summary"], indent=2) + "\n")
         (folder / "scenario.yaml").write_text(dump_scenario(parse_scenario(f["raw"], source=f["name"])))
         mark_folder(folder, "run")
-    (out / "suite.yaml").write_text(yaml.safe_dump(suite.resolved, sort_keys=False))
+
+
+def _run_into(suite: Suite, out: Path, client, progress: bool, make_figures: bool) -> dict[str, Any]:
+    from quadadapt.results.report import write_report
+
+    started = time.perf_counter()
+    results, timing = fly(suite, client=client, progress=progress)
+    interrupted = timing.pop("interrupted")
     run = {**timing, "flights": len(suite.flights), "distributed": client is not None}
     if interrupted is not None:
+        _write_flights(suite, results, out)
+        (out / "suite.yaml").write_text(yaml.safe_dump(suite.resolved, sort_keys=False))
         done = sum(r is not None for r in results)
         board: dict[str, Any] = {"suite": suite.name, "quick": suite.quick, "status": "interrupted",
                                  "estimators": suite.estimator_names, "flights_done": done, "flights": len(suite.flights)}
         board["run"] = {**run, "wall_time_s": time.perf_counter() - started, "interrupted": interrupted}
         (out / "scoreboard.json").write_text(json.dumps(board, indent=2) + "\n")
         return board
-    board = {**scoreboard(suite, results), "status": "complete"}
-    board["run"] = {**run, "wall_time_s": time.perf_counter() - started}  # flying and scoring; figures after
-    (out / "scoreboard.json").write_text(json.dumps(board, indent=2) + "\n")
-    (out / "scoreboard.md").write_text(markdown(board))
-    rows = csv_rows(board)
-    with open(out / "scoreboard.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
-        writer.writeheader()
-        writer.writerows(rows)
-    notes = []
-    if make_figures:
-        from quadadapt.sim.flight import Interrupted
+    bar = StageBar(progress)
+    notes: list[str] = []
+    try:
+        bar.start("scores")  # from the summaries and series already in memory
+        board = {**scoreboard(suite, results), "status": "complete"}
+        bar.start("flight folders")
+        _write_flights(suite, results, out)
+        (out / "suite.yaml").write_text(yaml.safe_dump(suite.resolved, sort_keys=False))
+        bar.done()
+        board["run"] = {**run, "scoring_wall_time_s": bar.times["scores"], "writing_wall_time_s": bar.times["flight folders"],
+                        "wall_time_s": time.perf_counter() - started}  # flying, scores and files; figures after
+        (out / "scoreboard.json").write_text(json.dumps(board, indent=2) + "\n")
+        (out / "scoreboard.md").write_text(markdown(board))
+        rows = csv_rows(board)
+        with open(out / "scoreboard.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+            writer.writeheader()
+            writer.writerows(rows)
+        images: dict[str, bytes] = {}
+        figure_note = None if make_figures else "figures not drawn (asked for none)"
+        if make_figures:
+            from quadadapt.sim.flight import Interrupted
 
-        drawing = time.perf_counter()
-        try:
-            note = draw_figures(suite, results, board, out / "figures")
-        except (KeyboardInterrupt, Interrupted) as exc:  # the scores are complete: keep them
-            note = "figures interrupted; the scores are complete"
-            board["run"]["interrupted"] = getattr(exc, "signal_name", None) or "SIGINT"
-        if note is not None:
-            notes.append(note)
-        board["run"]["figures_wall_time_s"] = time.perf_counter() - drawing  # returned only: scoreboard.json was written before the figures
+            bar.start("figures")
+            try:
+                images, figure_note = draw_figures(suite, results, board, out / "figures")
+            except (KeyboardInterrupt, Interrupted) as exc:  # the scores are complete: keep them
+                figure_note = "figures interrupted; the scores are complete"
+                board["run"]["interrupted"] = getattr(exc, "signal_name", None) or "SIGINT"
+            bar.done()
+            board["run"]["figures_wall_time_s"] = bar.times["figures"]  # returned only: scoreboard.json was written before
+            if figure_note is not None:
+                notes.append(figure_note)
+        bar.start("report")
+        write_report(out, board, images, figure_note)
+        bar.done()
+        board["run"]["report_wall_time_s"] = bar.times["report"]
+    finally:
+        bar.close()
     board["run"]["notes"] = notes
     return board

@@ -54,15 +54,72 @@ class Run:
 
 
 MAX_SWEEP_FLIGHTS = 40
+MAX_BENCHMARK_FLIGHTS = 60  # a benchmark folder: this many flights at most, the same seeds of every case
 MAX_LEGEND_RUNS = 4
+BENCHMARK_SUITE = "suite.yaml"  # a benchmark folder's resolved suite: its paths, conditions, seeds, baseline
+
+
+def benchmark_flights(folder: str | Path) -> list[tuple[Path, str, str]] | None:
+    """A benchmark folder's flights (``flights/PATH-CONDITION-sSEED``, the shadow estimators'
+    flights; the baseline's are left out), in case order then seed order, each with its label
+    (``PATH/CONDITION sSEED``) and its entity path (``PATH--CONDITION/sSEED``: the viewer's
+    tree shows case, then seeds); None when ``folder`` is not a benchmark folder (no readable
+    ``suite.yaml`` with paths, conditions and seeds beside its ``flights/``)."""
+    import yaml
+
+    folder = Path(folder)
+    try:
+        suite = yaml.safe_load((folder / BENCHMARK_SUITE).read_text()) if (folder / "flights").is_dir() else None
+        paths, conditions, seeds = list(suite["paths"]), list(suite["conditions"]), list(suite["resolved"]["seeds"])
+    except (OSError, yaml.YAMLError, TypeError, KeyError):
+        return None
+    out = []
+    for p in paths:
+        for c in conditions:
+            for seed in seeds:
+                flight = folder / "flights" / f"{p}-{c}-s{seed}"
+                if (flight / SUMMARY).is_file():
+                    out.append((flight, f"{p}/{c} s{seed}", f"{_slug(f'{p}--{c}')}/s{seed}"))
+    return out
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_-]+", "_", text).strip("_") or "run"
+
+
+def _benchmark_labels(folders: list[Path]) -> dict[Path, tuple[str, str]]:
+    """Label and entity path of each folder that is a benchmark's flight (see :func:`benchmark_flights`)."""
+    out: dict[Path, tuple[str, str]] = {}
+    for parent in {f.parent.parent for f in folders if f.parent.name == "flights"}:
+        for flight, label, slug in benchmark_flights(parent) or []:
+            out[flight] = (label, slug)
+    return out
 
 
 def expand_run_dirs(run_dirs: list[str | Path]) -> tuple[list[Path], list[str]]:
     """Run folders, with a sweep's output folder (``DIR/flights/NNNNN``) standing for its
-    first :data:`MAX_SWEEP_FLIGHTS` flights; returns the folders and notes on what was left out."""
+    first :data:`MAX_SWEEP_FLIGHTS` flights and a benchmark folder for its flights grouped by
+    case (:func:`benchmark_flights`; the first seeds of every case, at most
+    :data:`MAX_BENCHMARK_FLIGHTS` in all); returns the folders and notes on what was left out."""
     folders, notes = [], []
     for d in map(Path, run_dirs):
         flights = d / "flights"
+        bench = benchmark_flights(d) if not (d / SUMMARY).exists() else None
+        if bench:
+            cases = list(dict.fromkeys(label.rsplit(" ", 1)[0] for _, label, _ in bench))
+            per_case = max(1, MAX_BENCHMARK_FLIGHTS // len(cases))
+            kept, seen = [], {}
+            for flight, label, _ in bench:
+                case = label.rsplit(" ", 1)[0]
+                seen[case] = seen.get(case, 0) + 1
+                if seen[case] <= per_case:
+                    kept.append(flight)
+            shown = f"{len(kept)} of {len(bench)} flights" if len(kept) < len(bench) else f"its {len(bench)} flights"
+            notes.append(f"{d}: benchmark of {len(cases)} cases, showing {shown} grouped by case"
+                         + (f" (the first {per_case} seeds of each; name flight folders to pick others)" if len(kept) < len(bench) else "")
+                         + "; the baseline's flights are left out")
+            folders += kept
+            continue
         try:
             found = sorted(f for f in flights.iterdir() if (f / SUMMARY).is_file()) \
                 if not (d / SUMMARY).exists() and flights.is_dir() else None
@@ -112,11 +169,14 @@ def load_runs(run_dirs: list[str | Path], errors: list[str] | None = None) -> li
     names = [f.name for f, *_ in loaded]
     labels = [f"{f.absolute().parent.name}/{f.name}" if names.count(f.name) > 1 else f.name for f, *_ in loaded]
     labels = [f"{label}#{i + 1}" if labels.count(label) > 1 else label for i, label in enumerate(labels)]
+    grouped = _benchmark_labels([f for f, *_ in loaded])  # a benchmark's flights: case, then seed
     runs = []
     for (f, summary, scenario_text, log), label in zip(loaded, labels):
         if scenario_text is None:
             scenario_text = json.dumps(summary, sort_keys=True)
         slug = re.sub(r"[^A-Za-z0-9_-]+", "_", label).strip("_") or "run"
+        if f in grouped and labels.count(label) == 1:
+            label, slug = grouped[f]
         runs.append(Run(f, label, slug, summary, log, recording_id(f, scenario_text)))
     return runs
 
