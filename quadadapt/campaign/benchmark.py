@@ -631,7 +631,13 @@ def figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Pa
         for c, name in enumerate(names):
             v = board["cases"][case]["estimators"][name]["final_error_pct"]["worst_median"]
             grid[r, c] = np.nan if v is None else v
-    fig, ax = plt.subplots(figsize=(1.3 * len(names) + 3, 0.4 * len(cases) + 1.5))
+    # fixed margins from the label lengths (tight_layout took a third of the drawing time)
+    left_in = 0.3 + 0.075 * max(len(c) for c in cases)
+    bottom_in = 0.35 + 0.055 * max(len(n) for n in names)
+    w, h = 1.0 * len(names) + left_in + 1.4, 0.3 * len(cases) + bottom_in + 0.45
+    fig, ax = plt.subplots(figsize=(w, h))
+    fig.subplots_adjust(left=left_in / w, right=1 - 1.3 / w, bottom=bottom_in / h, top=1 - 0.35 / h)
+    cax = fig.add_axes((1 - 1.15 / w, bottom_in / h, 0.2 / w, 1 - (bottom_in + 0.35) / h))  # room for ticks and label
     shown = np.ma.masked_invalid(np.clip(grid, 1e-3, 1e3))
     cmap = matplotlib.colormaps["RdYlGn_r"].with_extremes(bad="0.85")  # not identifiable: grey
     im = ax.imshow(shown, norm=LogNorm(vmin=1e-2, vmax=1e2), cmap=cmap, aspect="auto")
@@ -640,9 +646,8 @@ def figures(suite: Suite, results: list[dict], board: dict[str, Any], folder: Pa
             ax.text(c, r, "n.i." if np.isnan(grid[r, c]) else f"{grid[r, c]:.2g}", ha="center", va="center", fontsize=7)
     ax.set_xticks(range(len(names)), names, rotation=30, ha="right")
     ax.set_yticks(range(len(cases)), cases)
-    fig.colorbar(im, ax=ax, label="worst identifiable axis |error| (%), median over seeds")
-    ax.set_title(f"suite {board['suite']}: final error")
-    fig.tight_layout()
+    fig.colorbar(im, ax=ax, cax=cax, label="worst identifiable axis |error| (%), median over seeds")
+    ax.set_title(f"suite {board['suite']}: final error", fontsize=10)
     save(fig, "heatmap.png", 90)
     return images
 
