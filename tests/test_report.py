@@ -240,3 +240,20 @@ def test_the_scoreboard_does_not_depend_on_figures_or_report(flown, tmp_path):
         board.pop("run")
     assert again == written
     assert (tmp_path / "again" / "report.html").is_file()  # the report comes without figures too
+
+
+def test_two_benchmarks_with_the_same_cases_are_told_apart(flown, tmp_path):
+    import shutil
+
+    from quadadapt.results.view import load_runs
+
+    folder, _ = flown
+    other = tmp_path / "other"
+    shutil.copytree(folder, other)
+    runs = load_runs([folder, other])
+    labels, slugs = [r.label for r in runs], [r.slug for r in runs]
+    assert len(set(labels)) == len(labels) == 8 and len(set(slugs)) == 8
+    assert labels[0] == "bench: lissajous/ideal s0" and labels[4] == "other: lissajous/ideal s0"
+    assert slugs[4] == "other/lissajous--ideal/s0"
+    twice = load_runs([folder, folder])  # one folder named twice: numbered
+    assert len({r.slug for r in twice}) == 8

@@ -169,14 +169,24 @@ def load_runs(run_dirs: list[str | Path], errors: list[str] | None = None) -> li
     names = [f.name for f, *_ in loaded]
     labels = [f"{f.absolute().parent.name}/{f.name}" if names.count(f.name) > 1 else f.name for f, *_ in loaded]
     labels = [f"{label}#{i + 1}" if labels.count(label) > 1 else label for i, label in enumerate(labels)]
-    grouped = _benchmark_labels([f for f, *_ in loaded])  # a benchmark's flights: case, then seed
+    found = _benchmark_labels([f for f, *_ in loaded])  # a benchmark's flights: case, then seed
+    grouped = [found.get(f) for f, *_ in loaded]  # by position: a folder may be named twice
+    plain = [g[0] for g in grouped if g is not None]
+    for k, (f, *_) in enumerate(loaded):
+        if grouped[k] is not None and plain.count(grouped[k][0]) > 1:
+            # the same case in two benchmarks (or one folder named twice): the benchmark folder first
+            bench = f.parent.parent.absolute().name
+            grouped[k] = (f"{bench}: {found[f][0]}", f"{_slug(bench)}/{found[f][1]}")
+    for k, g in enumerate(grouped):  # still the same: numbered, as other runs are
+        if g is not None and [h[0] if h else None for h in grouped[:k]].count(g[0]):
+            grouped[k] = (f"{g[0]}#{k + 1}", f"{g[1]}_{k + 1}")
     runs = []
-    for (f, summary, scenario_text, log), label in zip(loaded, labels):
+    for (f, summary, scenario_text, log), label, group in zip(loaded, labels, grouped):
         if scenario_text is None:
             scenario_text = json.dumps(summary, sort_keys=True)
         slug = re.sub(r"[^A-Za-z0-9_-]+", "_", label).strip("_") or "run"
-        if f in grouped and labels.count(label) == 1:
-            label, slug = grouped[f]
+        if group is not None:
+            label, slug = group
         runs.append(Run(f, label, slug, summary, log, recording_id(f, scenario_text)))
     return runs
 
