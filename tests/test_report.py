@@ -257,3 +257,32 @@ def test_two_benchmarks_with_the_same_cases_are_told_apart(flown, tmp_path):
     assert slugs[4] == "other/lissajous--ideal/s0"
     twice = load_runs([folder, folder])  # one folder named twice: numbered
     assert len({r.slug for r in twice}) == 8
+
+
+# ---------------------------------------------------------------------------- progress after the flying
+def test_the_steps_after_the_flying_show_a_bar_on_a_terminal_only(monkeypatch):
+    from quadadapt.campaign import benchmark
+
+    class Terminal(io.StringIO):
+        def isatty(self) -> bool:
+            return True
+
+    for stream, shown in ((Terminal(), True), (io.StringIO(), False)):
+        monkeypatch.setattr(sys, "stderr", stream)
+        bar = benchmark.StageBar(True)
+        for step in benchmark.StageBar.STEPS:
+            bar.start(step)
+        bar.close()
+        assert set(bar.times) == set(benchmark.StageBar.STEPS) and all(t >= 0 for t in bar.times.values())
+        assert ("benchmark: report" in stream.getvalue()) is shown, stream.getvalue()
+
+
+def test_the_command_prints_each_steps_wall_time(flown):
+    folder, suite = flown
+    code, printed, err = _cli("benchmark", str(suite), "--out", str(folder))  # replaces its own folder
+    assert code == 0, err
+    last = printed.strip().splitlines()[-1]
+    for step in ("flying", "scores", "flight folders", "figures", "report"):
+        assert re.search(rf"{step} \d+\.\d s", last), last
+    assert str(folder / "report.html") in last
+    assert "steps |" not in err  # piped: no bar
