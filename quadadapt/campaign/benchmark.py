@@ -39,7 +39,6 @@ import copy
 import csv
 import dataclasses
 import json
-import math
 import sys
 import time
 from importlib import resources

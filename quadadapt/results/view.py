@@ -146,7 +146,8 @@ RRD_MAGIC = b"RRF2"  # the first bytes of every Rerun recording file
 
 def load_runs(run_dirs: list[str | Path], errors: list[str] | None = None) -> list[Run]:
     """Run folders with unique labels (the folder name, or parent/name where names repeat); a
-    sweep's output folder stands for its flights. An unreadable folder raises
+    sweep's output folder stands for its flights, a benchmark folder for its flights labelled
+    ``PATH/CONDITION sSEED`` and logged under ``.../PATH--CONDITION/sSEED`` (case, then seed). An unreadable folder raises
     :class:`RunFolderError`, or, when ``errors`` is given, is skipped with its one-line reason
     appended there."""
     from quadadapt.results.recording import recording_id
