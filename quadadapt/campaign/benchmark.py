@@ -54,8 +54,8 @@ from quadadapt.config.fields import Choice, Int, Num, SafeName, Section, Str, fa
 from quadadapt.config.loading import read_yaml
 from quadadapt.config.schema import MAX_ESTIMATORS, _Record, dump_scenario, parse_scenario, to_plain
 from quadadapt.config.sweepfile import MAX_FLIGHTS
-from quadadapt.errors import OutputError, ScenarioError
-from quadadapt.results.outputs import commit_folder, discard_folder, mark_folder, stage_folder
+from quadadapt.errors import ScenarioError
+from quadadapt.results.outputs import building_folder, mark_folder
 from quadadapt.results import scores
 
 SERIES_HZ = 10.0  # error-against-time series kept per flight (figures, re-convergence)
@@ -687,16 +687,8 @@ def run_benchmark(suite: Suite, out_dir: str | Path, *, client=None, progress: b
     the folder keeps the flights flown and a ``scoreboard.json`` with ``status: interrupted`` and
     no scores; ``run["interrupted"]`` names the signal."""
     out = Path(out_dir)
-    tmp = staged if staged is not None else stage_folder(out, "benchmark")
-    try:
+    with building_folder(out, "benchmark", staged) as tmp:
         board = _run_into(suite, tmp, client, progress, make_figures)
-    except OSError as exc:
-        discard_folder(tmp)
-        raise OutputError(f"--out {out}: could not write the benchmark folder: {exc.strerror or exc}") from None
-    except BaseException:
-        discard_folder(tmp)
-        raise
-    commit_folder(tmp, out, "benchmark")
     return board
 
 
