@@ -1,13 +1,16 @@
-"""Headless screenshots of the Rerun recordings, for the README (docs/img/).
+"""Headless screenshots of the Rerun recordings, for the README and the docs (docs/img/).
 
-    python scripts/screenshots.py [--runs DIR] [--out docs/img]
+    python scripts/screenshots.py [--runs DIR] [--out docs/img] [--only NAME ...] [--duration S]
 
-Flies ``identify`` and its ``fixed-nominal`` baseline, and the ``small`` sweep, into DIR
-(default: a temporary folder) unless they are there, then opens them in a headless Rerun viewer (software Vulkan: needs
-``apt-get install -y mesa-vulkan-drivers`` on a machine without a GPU) and saves: each plot tab
-at the end of the flight, the 3D views at several times, the two-run comparison and a
-comparison with the sweep's flights (summary only). Every PNG
-is downscaled and palette-quantised to stay small.
+Flies ``identify`` and its ``fixed-nominal`` baseline, the ``small`` sweep, and the changing-plant
+and zoo scenarios (``payload-drop``, ``rotor-loss``, ``identify-realistic``, ``zoo-identify``) into
+DIR (default: a temporary folder) unless they are there, then opens them in a headless Rerun
+viewer (software Vulkan: needs ``apt-get install -y mesa-vulkan-drivers`` on a machine without a
+GPU) and saves: each plot tab at the end of the flight, the 3D views at several times, the
+two-run comparison, a comparison with the sweep's flights (summary only), and per changing-plant
+or zoo scenario its Identification, Estimators and Run tabs. ``--duration`` shortens every
+scenario flight (events moved to half of it), for a quick look; the checked-in pictures use the
+shipped durations. Every PNG is downscaled and palette-quantised to stay small.
 """
 
 from __future__ import annotations
@@ -36,6 +39,38 @@ def _fly(runs: Path) -> tuple[Path, Path]:
             print(f"flying {sc.name} ({sc.controller.variant}) -> {folder}", flush=True)
             run_scenario(sc, folder)
     return adaptive, fixed
+
+
+# Scenario -> the tabs shot at the end of its flight (file docs/img/<scenario>_<tab>.png).
+SCENARIO_SHOTS = {
+    "payload-drop": ("Identification", "Run"),
+    "rotor-loss": ("Identification", "Actuation", "Run"),
+    "identify-realistic": ("Identification", "Estimators"),
+    "zoo-identify": ("Estimators", "Run"),
+}
+
+
+def _fly_scenario(name: str, runs: Path, duration_s: float | None) -> Path:
+    """Fly a shipped scenario into runs/<name> unless it is there; ``duration_s`` shortens it
+    (its events at half of it)."""
+    from quadadapt.assets import find_scenario
+    from quadadapt.scenario import dump_scenario, load_scenario, parse_scenario
+
+    folder = runs / (name if duration_s is None else f"{name}-{duration_s:g}s")
+    if (folder / SUMMARY).is_file():
+        return folder
+    scenario = load_scenario(find_scenario(name))
+    if duration_s is not None:
+        import yaml
+
+        raw = yaml.safe_load(dump_scenario(scenario))
+        raw["simulation"]["duration_s"] = duration_s
+        for event in raw.get("events") or []:
+            event["t_s"] = min(event["t_s"], duration_s / 2)
+        scenario = parse_scenario(raw)
+    print(f"flying {name} -> {folder}", flush=True)
+    run_scenario(scenario, folder)
+    return folder
 
 
 def _shrink(src: Path, dst: Path, width: int) -> None:
@@ -92,17 +127,8 @@ class Shooter:
         self.client.quit()
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", help="folder for the two runs (default: a temporary folder)")
-    parser.add_argument("--out", default=str(REPO / "docs" / "img"), help="where the PNGs go (default docs/img)")
-    parser.add_argument("--port", type=int, default=9931, help="port of the headless viewer")
-    parser.add_argument("--only", nargs="*", help="only these shots (names without .png)")
-    args = parser.parse_args()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix="quadadapt-shots-"))
-    runs = Path(args.runs) if args.runs else tmp / "runs"
+def _identify_shots(runs: Path, tmp: Path, out: Path, port: int, want) -> None:
+    """identify's tabs and 3D views, its comparison with the baseline and with the small sweep."""
     adaptive, fixed = _fly(runs)
     from quadadapt.results.view import write_comparison
 
@@ -114,8 +140,7 @@ def main() -> int:
         print(f"flying the small sweep -> {sweep_dir}", flush=True)
         run_sweep(Sweep(REPO / "sweeps" / "small.yaml"), sweep_dir)
     with_sweep = write_comparison([adaptive, sweep_dir], tmp / "comparison_sweep.rrd")
-    want = lambda name: not args.only or name in args.only  # noqa: E731
-    shooter = Shooter(args.port, tmp)
+    shooter = Shooter(port, tmp)
     try:
         shooter.open(adaptive / RECORDING)
         time.sleep(6.0)  # let the viewer's start-up notifications fade
@@ -137,11 +162,48 @@ def main() -> int:
         shooter.quit()
     if want("compare_sweep_flights"):
         # A fresh viewer: one that showed a comparison keeps that layout for the application id.
-        shooter = Shooter(args.port + 1, tmp)
+        shooter = Shooter(port + 1, tmp)
         try:
             shooter.open(with_sweep)
             time.sleep(6.0)
             shooter.shot("compare_sweep_flights", 29.9, 1400, out)
+        finally:
+            shooter.quit()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runs", help="folder for the two runs (default: a temporary folder)")
+    parser.add_argument("--out", default=str(REPO / "docs" / "img"), help="where the PNGs go (default docs/img)")
+    parser.add_argument("--port", type=int, default=9931, help="port of the headless viewer")
+    parser.add_argument("--only", nargs="*", help="only these shots (names without .png)")
+    parser.add_argument("--duration", type=float, help="shorten the scenario flights to this many seconds (a quick look)")
+    parser.add_argument("--skip-identify", action="store_true", help="only the changing-plant and zoo scenarios")
+    args = parser.parse_args()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix="quadadapt-shots-"))
+    runs = Path(args.runs) if args.runs else tmp / "runs"
+    want = lambda name: not args.only or name in args.only  # noqa: E731
+    if not args.skip_identify:
+        _identify_shots(runs, tmp, out, args.port, want)
+    for k, (name, tabs) in enumerate(SCENARIO_SHOTS.items()):
+        shots = [(tab, f"{name}_{tab.lower()}") for tab in tabs]
+        shots = [(tab, shot) for tab, shot in shots if want(shot)]
+        if not shots:
+            continue
+        folder = _fly_scenario(name, runs, args.duration)
+        from quadadapt.results.run_folder import load_summary
+
+        end_s = float(load_summary(folder)["sim_time_s"]) - 0.01
+        # A fresh viewer per recording: a viewer keeps the first layout it saw for an application id.
+        shooter = Shooter(args.port + 2 + k, tmp)
+        try:
+            shooter.open(folder / RECORDING)
+            time.sleep(6.0)  # let the viewer's start-up notifications fade
+            for tab, shot in shots:
+                shooter.tab(tab)
+                shooter.shot(shot, end_s, 1400, out)
         finally:
             shooter.quit()
     return 0

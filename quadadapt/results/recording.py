@@ -67,7 +67,10 @@ class Series:
     values: np.ndarray
     name: str
     rgb: tuple[int, int, int]
-    reference: bool = False  # truth, desired or limit: lighter, thinner
+    reference: bool = False  # truth, desired, limit or interval: lighter, thinner
+    t: np.ndarray | None = None  # its own time base (s), when not its plot's
+    marker: bool = False  # an event marker: dots, and left out of the y range
+    dots: bool = False  # drawn as points, not a line (markers and interval bands)
 
     @property
     def width(self) -> float:
@@ -76,6 +79,11 @@ class Series:
     @property
     def color(self) -> tuple[int, int, int]:
         return style.lighter(self.rgb, 0.35) if self.reference else self.rgb
+
+    @property
+    def ranged_whole(self) -> bool:
+        """A reference has no transient of its own: its whole flight sets the y range."""
+        return self.path.endswith(("_desired", "/true", "/limit", "/ci95"))
 
 
 @dataclass
@@ -86,19 +94,157 @@ class Plot:
     t: np.ndarray | None = None  # its own time base, when not the log's
 
 
+def truth_over_time(log: dict[str, np.ndarray], true_inertia: np.ndarray) -> np.ndarray:
+    """The true principal moments at every sample (n, 3), kg·m²: the logged series
+    (``true_inertia_kg_m2``, which events change) where the log has it, else ``true_inertia``."""
+    n = len(log["t_s"])
+    column = log.get("true_inertia_kg_m2")
+    if column is not None and np.shape(column) == (n, 3):
+        return np.asarray(column, dtype=float)
+    return np.broadcast_to(np.asarray(true_inertia, dtype=float), (n, 3))
+
+
+def _w1_over_time(truth: np.ndarray, true_w1: np.ndarray) -> np.ndarray:
+    """True W1 per sample: the vehicle's when the plant never changes (it knows the products of
+    inertia), else paper (3) of the logged principal moments."""
+    if not len(truth) or np.ptp(truth, axis=0).max() == 0:
+        return np.broadcast_to(np.asarray(true_w1, dtype=float), truth.shape)
+    ix, iy, iz = truth.T
+    return np.stack([(iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz], axis=1)
+
+
+@dataclass(frozen=True)
+class EventMark:
+    """One applied event as the plots mark it: when (s) and what (a short label)."""
+
+    t_s: float
+    label: str
+    short: str = ""  # a word or two for the plot's legend
+
+
+def _seconds(t_s: float) -> str:
+    """A time for a legend: 15 s, 7.5 s, 0.25 s."""
+    return f"{t_s:.3f}".rstrip("0").rstrip(".") + " s"
+
+
+def short_event(applied: dict[str, Any], spec: Any = None) -> str:
+    """A word or two for a plot's legend: drop, attach, rotor1 −20 %, inertia step, gyro bias."""
+    kind = applied.get("type", "event")
+    if kind == "payload":
+        return f"payload {getattr(spec, 'action', '')}".strip()
+    if kind == "rotor_loss" and spec is not None:
+        return f"{spec.rotor} −{100 * spec.fraction:g} %"
+    return {"inertia_step": "inertia step", "gyro_bias_step": "gyro bias", "rotor_loss": "rotor loss"}.get(kind, str(kind))
+
+
+def describe_event(applied: dict[str, Any], spec: Any = None) -> str:
+    """What an applied event did, in a few words (``spec``: its scenario record, for details the
+    applied entry does not keep, such as a payload's action)."""
+    kind = applied.get("type", "event")
+    if kind == "payload":
+        action = getattr(spec, "action", None)
+        mass = getattr(spec, "mass_kg", None)
+        what = f"payload {action}" if action else "payload"
+        return what + (f" {mass:g} kg" if mass is not None else "")
+    if kind == "inertia_step":
+        scale = getattr(spec, "inertia_scale", None)
+        return "inertia step" + (" ×(" + ", ".join(f"{x:g}" for x in scale) + ")" if scale is not None else "")
+    if kind == "rotor_loss":
+        if spec is not None:
+            return f"{spec.rotor} loses {100 * spec.fraction:g} %"
+        return "rotor loss"
+    if kind == "gyro_bias_step":
+        return "gyro bias step"
+    return str(kind)
+
+
+def event_marks(summary: dict[str, Any] | None, specs: list[Any] | None = None) -> list[EventMark]:
+    """The summary's applied events (``events``, in the order applied) as marks; ``specs`` are the
+    scenario's events sorted by time (they are applied in that order)."""
+    events = (summary or {}).get("events") or []
+    specs = list(specs or [])
+    marks = []
+    for j, e in enumerate(events):
+        spec = specs[j] if j < len(specs) and getattr(specs[j], "type", None) == e.get("type") else None
+        marks.append(EventMark(float(e.get("applied_at_s", e.get("t_s", 0.0))), describe_event(e, spec), short_event(e, spec)))
+    return marks
+
+
+MARKER_DOTS = 48  # dots per vertical event marker and per y range it spans
+BAND_COLUMNS, BAND_ROWS = 24, 9  # dots of an interval band: times × values
+
+
+def marker_series(origin: str, marks: list[EventMark], y_ranges: list[tuple[float, float] | None]) -> Series | None:
+    """One dotted vertical line per event across every ``y_ranges`` (the steady and the whole
+    range, so the marker crosses the plot either way), as one entity of points: Rerun draws one
+    value per time of a line, but every point of a points series."""
+    ranges = [r for r in y_ranges if r is not None and np.isfinite(r).all()]
+    if not marks or not ranges:
+        return None
+    ys = np.unique(np.concatenate([np.linspace(lo, hi, MARKER_DOTS) for lo, hi in ranges]))
+    t = np.repeat([m.t_s for m in marks], len(ys))
+    v = np.tile(ys, len(marks))
+    label = ("event" if len(marks) == 1 else "events") + ": " + ", ".join(f"{m.short} {_seconds(m.t_s)}" for m in marks)
+    return Series(f"{origin}/events", v, label, style.EVENT_RGB, t=t, marker=True, dots=True)
+
+
+def _estimator_plots(log: dict[str, np.ndarray], truth: np.ndarray, summary: dict[str, Any] | None) -> list[Plot]:
+    """One panel per estimator (the control role first, marked), each with its own y range: its
+    signed error against the truth at that time (%) per axis, and its final 95 % interval as a
+    band over the last tenth of the flight where the method gives one (the summary holds the
+    final interval only)."""
+    shadows = [k for k in log if k.startswith("est_") and k.endswith("_kg_m2") and np.ndim(log[k]) == 2]
+    if not shadows:
+        return []
+    estimators = (summary or {}).get("estimators") or {}
+    control = next((name for name, e in estimators.items() if isinstance(e, dict) and e.get("role") == "control"), None)
+    panels = [(control or "control", "w2_hat_kg_m2", True)] + [(c[len("est_"):-len("_kg_m2")], c, False) for c in shadows]
+    t = log["t_s"]
+    tail = t >= t[-1] - 0.1 * (t[-1] - t[0]) if len(t) else np.zeros(0, bool)
+    plots = []
+    for name, column, is_control in panels:
+        slug = "control" if is_control else name
+        origin = f"plots/estimators/{slug}"
+        error = 100.0 * (log[column] - truth) / truth
+        role = "control role" if is_control else "shadow"
+        series = [Series(f"{origin}/{ix}", error[:, i], f"{ix} error (%)" + (", control role" if is_control else ""),
+                         style.AXIS_RGB[i]) for i, ix in enumerate(INERTIA)]
+        entry = estimators.get(name) if isinstance(estimators.get(name), dict) else {}
+        ci = entry.get("ci95_kg_m2")
+        if ci is not None and np.any(tail):
+            final_truth = truth[-1]
+            for i, ix in enumerate(INERTIA):
+                if ci[i] is None or not np.isfinite(error[-1, i]):
+                    continue
+                half = 100.0 * float(ci[i]) / final_truth[i]
+                # A band of dots (a grid over the last tenth of the flight): Rerun fills no area
+                # and draws one value per time of a line; one legend entry per axis.
+                t_band = np.linspace(t[tail][0], t[-1], BAND_COLUMNS)
+                y_band = error[-1, i] + np.linspace(-half, half, BAND_ROWS)
+                series.append(Series(f"{origin}/{ix}/ci95", np.tile(y_band, BAND_COLUMNS),
+                                     f"{ix} final 95 % interval (%)", style.AXIS_RGB[i], True,
+                                     t=np.repeat(t_band, BAND_ROWS), dots=True))
+        plots.append(Plot(origin, f"{name} ({role}): error against the truth at that time (%)", series))
+    return plots
+
+
 def plots_of_log(log: dict[str, np.ndarray], true_inertia: np.ndarray, true_w1: np.ndarray,
-                 max_thrust_n: float | None) -> dict[str, list[Plot]]:
+                 max_thrust_n: float | None, summary: dict[str, Any] | None = None) -> dict[str, list[Plot]]:
     """Every plot of a run, grouped by tab, as data (the recording logs it, the blueprint ranges
-    its axes from it)."""
+    its axes from it). Truth and errors follow the logged truth series where the plant changes
+    (events); ``true_inertia``/``true_w1`` are the truth where it does not. ``summary`` names the
+    estimators (roles, final intervals)."""
     n = len(log["t_s"])
     full = lambda v: np.full(n, float(v))  # noqa: E731
+    truth = truth_over_time(log, true_inertia)
+    w1_truth = _w1_over_time(truth, true_w1)
     inertia, w1, pos, att, rates, pos_err, rate_err, torque, thrust = ([] for _ in range(9))
     for i, (a, r, ang, ix) in enumerate(zip(AXES, RATES, ANGLES, INERTIA)):
         c = style.AXIS_RGB[i]
         inertia.append(Series(f"plots/inertia/{ix}/estimate", log["w2_hat_kg_m2"][:, i], f"{ix} estimate (kg·m²)", c))
-        inertia.append(Series(f"plots/inertia/{ix}/true", full(true_inertia[i]), f"{ix} true (kg·m²)", c, True))
+        inertia.append(Series(f"plots/inertia/{ix}/true", np.array(truth[:, i]), f"{ix} true (kg·m²)", c, True))
         w1.append(Series(f"plots/w1/{a}/estimate", log["w1_hat"][:, i], f"Ŵ1_{a} estimate (1)", c))
-        w1.append(Series(f"plots/w1/{a}/true", full(true_w1[i]), f"W1_{a} true (1)", c, True))
+        w1.append(Series(f"plots/w1/{a}/true", np.array(w1_truth[:, i]), f"W1_{a} true (1)", c, True))
         pos.append(Series(f"plots/position/{a}", log["pos_m"][:, i], f"{a} flown (m)", c))
         pos.append(Series(f"plots/position/{a}_desired", log["pos_d_m"][:, i], f"{a} desired (m)", c, True))
         att.append(Series(f"plots/attitude/{a}", log["euler_rad"][:, i], f"{ang} flown (rad)", c))
@@ -109,34 +255,23 @@ def plots_of_log(log: dict[str, np.ndarray], true_inertia: np.ndarray, true_w1: 
         rate_err.append(Series(f"plots/rate_error/{r}", log["e_rad_s"][:, i], f"e_{r} (rad/s)", c))
         torque.append(Series(f"plots/torque/{r}_commanded", log["tau_cmd_nm"][:, i], f"τ{r} commanded (N·m)", c))
         torque.append(Series(f"plots/torque/{r}_achieved", log["wrench_achieved"][:, i + 1], f"τ{r} after mixer (N·m)", c, True))
-    err_pct = 100.0 * (log["w2_hat_kg_m2"] - true_inertia) / true_inertia
+    # Against the truth at that time: after an event the plant is another one.
+    err_pct = 100.0 * (log["w2_hat_kg_m2"] - truth) / truth
     inertia_err = [Series(f"plots/inertia_error/{ix}", err_pct[:, i], f"{ix} error (%)", style.AXIS_RGB[i]) for i, ix in enumerate(INERTIA)]
     for i in range(4):
         thrust.append(Series(f"plots/rotor_thrust/rotor{i + 1}", log["rotor_thrust_n"][:, i], f"rotor {i + 1} (N)", style.ROTOR_RGB[i]))
     if max_thrust_n is not None:
         thrust.append(Series("plots/rotor_thrust/limit", full(max_thrust_n), "f_max (N)", style.NEUTRAL_RGB, True))
     identification = [
-        Plot("plots/inertia", "Inertia: estimate and true (kg·m²)", inertia),
-        Plot("plots/inertia_error", "Inertia error of the estimate (%)", inertia_err),
+        Plot("plots/inertia", "Inertia: estimate and true at that time (kg·m²)", inertia),
+        Plot("plots/inertia_error", "Inertia error against the truth at that time (%)", inertia_err),
         Plot("plots/w1", "Ŵ1: estimate and true (1)", w1),
         Plot("plots/rate_error", "Rate error e (rad/s)", rate_err),
     ]
     if "lyapunov_v" in log:  # the paper's law in the control role logs its Lyapunov function (28)
         lyap = [Series("plots/lyapunov/V", log["lyapunov_v"], "V, eq. (28) (rad²/s²)", style.NEUTRAL_RGB)]
         identification.append(Plot("plots/lyapunov", "Lyapunov function V (rad²/s²)", lyap))
-    # Shadow estimators (est_<name>_kg_m2 columns) beside the control-role one, one plot per axis.
-    shadows = [k for k in log if k.startswith("est_") and k.endswith("_kg_m2")]
-    estimator_plots = []
-    if shadows:
-        for i, ix in enumerate(INERTIA):
-            series = [Series(f"plots/estimators/{ix}/control", err_pct[:, i], f"control-role estimator, {ix} error (%)",
-                             style.AXIS_RGB[i])]
-            for j, column in enumerate(shadows):
-                name = column[len("est_"):-len("_kg_m2")]
-                error = 100.0 * (log[column][:, i] - true_inertia[i]) / true_inertia[i]
-                series.append(Series(f"plots/estimators/{ix}/{name}", error, f"{name}, {ix} error (%)",
-                                     style.ESTIMATOR_RGB[j % len(style.ESTIMATOR_RGB)]))
-            estimator_plots.append(Plot(f"plots/estimators/{ix}", f"{ix} error by estimator (%)", series))
+    estimator_plots = _estimator_plots(log, truth, summary)
     tabs = {
         "Identification": identification,
         "Tracking": [
@@ -156,6 +291,21 @@ def plots_of_log(log: dict[str, np.ndarray], true_inertia: np.ndarray, true_w1: 
     if realism:
         tabs["Realism"] = realism
     return tabs
+
+
+def add_event_marks(plots: dict[str, list[Plot]], t: np.ndarray, marks: list[EventMark]) -> None:
+    """A dotted vertical marker with its label (in the legend) at every event on every time plot,
+    spanning the plot's steady and whole y ranges."""
+    if not marks:
+        return
+    for tab in plots.values():
+        for p in tab:
+            if any(s.marker for s in p.series):
+                continue
+            ranges = [plot_y_range(p, t, include) for include in (False, True)]
+            mark = marker_series(p.origin, marks, ranges)
+            if mark is not None:
+                p.series.append(mark)
 
 
 def _realism_plots(log: dict[str, np.ndarray]) -> list[Plot]:
@@ -192,16 +342,25 @@ def _realism_plots(log: dict[str, np.ndarray]) -> list[Plot]:
     return plots
 
 
+def plot_y_range(plot: Plot, t: np.ndarray, include_transient: bool) -> tuple[float, float] | None:
+    """The y range of a plot's data (markers left out) on its steady part, or all of it."""
+    t = plot.t if plot.t is not None else t
+    data = [s for s in plot.series if not s.marker]
+    # References (and series on a time base of their own) have no transient: ranged whole.
+    is_whole = [s.ranged_whole or (s.t is not None and len(s.t) != len(t)) for s in data]
+    whole = [s.values for s, w in zip(data, is_whole) if w]
+    values = [s.values for s, w in zip(data, is_whole) if not w]
+    return style.steady_range(t, values, include_transient, whole=whole)
+
+
 def time_series_view(plot: Plot, t: np.ndarray, include_transient: bool, plot_px: float = 280.0) -> rrb.TimeSeriesView:
     """A plot with its y range on the steady part and its legend in the emptiest corner."""
-    # References without a transient of their own (desired, true, limit) are ranged whole.
-    whole = [s.values for s in plot.series if s.path.endswith(("_desired", "/true", "/limit"))]
-    values = [s.values for s in plot.series if not s.path.endswith(("_desired", "/true", "/limit"))]
     t = plot.t if plot.t is not None else t
-    y = style.steady_range(t, values, include_transient, whole=whole)
+    y = plot_y_range(plot, t, include_transient)
     corner = "RightTop"
     # Room above the data on the right for the legend, so that it covers none of it.
-    y = style.room_for_legend(y, [(t, s.values) for s in plot.series], len(plot.series), plot_px=plot_px)
+    y = style.room_for_legend(y, [(s.t if s.t is not None else t, s.values) for s in plot.series if not s.marker],
+                              len(plot.series), plot_px=plot_px)
     return rrb.TimeSeriesView(
         name=plot.title,
         origin=plot.origin,
@@ -211,7 +370,13 @@ def time_series_view(plot: Plot, t: np.ndarray, include_transient: bool, plot_px
 
 
 def _log_series(rec: rr.RecordingStream, times: rr.TimeColumn, s: Series) -> None:
-    rec.log(s.path, rr.SeriesLines(names=s.name, widths=s.width, colors=[s.color]), static=True)
+    if s.dots:
+        rec.log(s.path, rr.SeriesPoints(names=s.name, colors=[s.color], markers="circle", marker_sizes=1.2 if s.marker else 1.5),
+                static=True)
+    else:
+        rec.log(s.path, rr.SeriesLines(names=s.name, widths=s.width, colors=[s.color]), static=True)
+    if s.t is not None:
+        times = rr.TimeColumn(TIMELINE, duration=np.asarray(s.t, dtype=float))
     rec.send_columns(s.path, indexes=[times], columns=rr.Scalars.columns(scalars=np.asarray(s.values, dtype=float)))
 
 
@@ -311,14 +476,55 @@ def _legend_markdown(arm_m: float, ref_n: float) -> str:
         "",
         "### Plot colours",
         "- one hue per axis: **red** x · p · φ · Ix, **green** y · q · θ · Iy, **blue** z · r · ψ · Iz",
-        "- the lighter, thinner line of a hue is its reference (true, desired, after the mixer)",
+        "- the lighter, thinner line of a hue is its reference (true at that time, desired, after the mixer, "
+        "a 95 % interval)",
+        "- **white dotted vertical line**: an event (the plant changed); the plot's legend names it, the Run tab "
+        "lists each with the truth after it and every estimator's re-convergence",
+        "- *Estimators*: one panel per estimator, each with its own y range; errors are against the truth at that time",
         f"- y ranges leave out the first {style.TRANSIENT_S:g} s (the transient); "
         "`quadadapt view RUN --include-transient` includes it",
     ])
 
 
-def summary_markdown(summary: dict[str, Any]) -> str:
-    """The summary as a short markdown document: verdict first, then the numbers."""
+def events_markdown(summary: dict[str, Any], labels: list[str] | None = None) -> list[str]:
+    """The summary's per-event table (what ``run`` prints per event, from the same entries of
+    :func:`quadadapt.results.events.event_report`): when, what, the truth after, and per
+    estimator the time to re-converge within 2 % of the new truth."""
+    events = summary.get("events") or []
+    if not events:
+        return []
+    labels = list(labels or [])
+    lines = ["", "### Events (the plant changed during the flight)",
+             "| t (s) | what | true Ix / Iy / Iz after (kg·m²) | mass after (kg) |",
+             "|---|---|---|---|"]
+    for j, e in enumerate(events):
+        what = labels[j] if j < len(labels) else describe_event(e)
+        truth = " / ".join(f"{x:.5f}" for x in e.get("inertia_true_kg_m2") or []) or "n/a"
+        mass = e.get("mass_true_kg")
+        lines.append(f"| {e.get('applied_at_s', e.get('t_s', 0.0)):.3f} | {what} | {truth} | "
+                     f"{'n/a' if mass is None else format(mass, '.3f')} |")
+    names = list(dict.fromkeys(name for e in events for name in (e.get("estimators") or {})))
+    if names:
+        lines += ["", "Back within 2 % of the new truth, per axis all, after each event (s; *no*: not before the next "
+                  "event or the end):", "",
+                  "| estimator | " + " | ".join(f"after {e.get('applied_at_s', 0.0):.2f} s" for e in events) + " |",
+                  "|---|" + "---|" * len(events)]
+        control = next((n for n, e in (summary.get("estimators") or {}).items() if isinstance(e, dict) and e.get("role") == "control"), None)
+        for name in names:
+            cells = []
+            for e in events:
+                again = (e.get("estimators") or {}).get(name, {}).get("time_to_reconverge_2pct_s")
+                cells.append("no" if again is None else f"{again:.2f}")
+            shown = f"{control or 'paper'} (control role)" if name == "control" else name
+            lines.append(f"| {shown} | " + " | ".join(cells) + " |")
+        peaks = [e.get("peak_position_error_after_m") for e in events]
+        lines.append("| peak position error after (m) | " + " | ".join("n/a" if p is None else f"{p:.3f}" for p in peaks) + " |")
+    return lines
+
+
+def summary_markdown(summary: dict[str, Any], event_labels: list[str] | None = None) -> str:
+    """The summary as a short markdown document: verdict first, then the numbers, then the
+    per-event table (``event_labels``: what each event did)."""
     verdict = "PASS: all expectations hold" if summary.get("expectations_passed") else "FAIL: expectations do not hold"
     lines = [f"# {summary['scenario']} · {summary['variant']} · seed {summary.get('seed', '?')}",
              f"**{verdict}** (status `{summary['status']}`)", ""]
@@ -341,6 +547,7 @@ def summary_markdown(summary: dict[str, Any]) -> str:
         value = f"{value:.4g}" if isinstance(value, float) else str(value)
         name = e["name"].replace("|", "\\|")  # a table cell: the bars of |x| escaped
         lines.append(f"| {name} | {value} | {'pass' if e['passed'] else '**FAIL**'} |")
+    lines += events_markdown(summary, event_labels)
     for w in summary.get("warnings", []):
         lines.append(f"- warning: {w}")
     return "\n".join(lines)
@@ -402,7 +609,7 @@ def write_recording(result: FlightResult, path: str | Path, application_id: str 
     n = len(log["t_s"])
     model = result.vehicle.model
     truth = result.vehicle.truth
-    plots = plots_of_log(log, truth.diag_kg_m2, truth.w1, result.vehicle.max_thrust_n)
+    plots = plots_of_log(log, truth.diag_kg_m2, truth.w1, result.vehicle.max_thrust_n, summary)
     excitation = None
     if n > 2:
         t_ex, std_pct, _ = excitation_over_time(log, model, truth.com_m, np.array(scenario.vehicle.nominal.inertia_kg_m2))
@@ -411,6 +618,9 @@ def write_recording(result: FlightResult, path: str | Path, application_id: str 
         ex.append(Series("plots/excitation/limit", np.full(len(t_ex), MAX_STD_PCT), "identifiable below (%)", style.NEUTRAL_RGB, True))
         excitation = (t_ex, ex)
         plots["Identification"].append(Plot("plots/excitation", "Excitation: predicted std of each inertia (%)", ex, t_ex))
+    specs = sorted(getattr(scenario, "events", None) or [], key=lambda e: e.t_s)
+    marks = event_marks(summary, specs)
+    add_event_marks(plots, log["t_s"], marks)
     center, height = top_view_frame(log["pos_m"], log["pos_d_m"]) if n else (np.zeros(3), 6.0)
 
     rec = rr.RecordingStream(application_id, recording_id=recording_id(path.parent, scenario_text))
@@ -449,7 +659,7 @@ def write_recording(result: FlightResult, path: str | Path, application_id: str 
         ex_times = rr.TimeColumn(TIMELINE, duration=excitation[0])
         for s in excitation[1]:
             _log_series(rec, ex_times, s)
-    rec.log("run/summary", rr.TextDocument(summary_markdown(summary), media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.log("run/summary", rr.TextDocument(summary_markdown(summary, [m.label for m in marks]), media_type=rr.MediaType.MARKDOWN), static=True)
     rec.log("run/scenario", rr.TextDocument(f"```yaml\n{scenario_text}```", media_type=rr.MediaType.MARKDOWN), static=True)
     rec.log("run/legend", rr.TextDocument(_legend_markdown(arm_m, ref_n), media_type=rr.MediaType.MARKDOWN), static=True)
     rec.flush()

@@ -21,6 +21,10 @@ ROTOR_RGB = ((152, 78, 163), (255, 127, 0), (166, 86, 40), (247, 129, 191))
 # Shadow estimators beside the control-role one (drawn in the axis hue): hues no axis uses.
 ESTIMATOR_RGB = ((152, 78, 163), (255, 127, 0), (166, 86, 40), (247, 129, 191), (23, 190, 207), (188, 189, 34))
 NEUTRAL_RGB = (150, 150, 150)
+# Event markers in the recording (dotted vertical lines on Rerun's dark background): no series uses it.
+EVENT_RGB = (235, 235, 235)
+# A truth shared by every run of a comparison: drawn once, in no run's hue.
+SHARED_TRUTH_RGB = (200, 200, 200)
 FLOWN_RGB = (255, 90, 60)
 DESIRED_RGB = (80, 160, 255)
 SETPOINT_RGB = (40, 220, 255)

@@ -81,6 +81,7 @@ def expand_run_dirs(run_dirs: list[str | Path]) -> tuple[list[Path], list[str]]:
 SUMMARY_FIELDS = ("scenario", "variant", "status", "seed", "expectations_passed", "sim_time_s", "inertia_true_kg_m2",
                   "w1_true", "inertia_final_estimate_kg_m2", "w1_final_estimate", "inertia_error_pct")
 LOG_COLUMNS = ("t_s", "w2_hat_kg_m2", "w1_hat", "pos_m", "pos_d_m", "e_rad_s")
+TRUTH_COLUMN = "true_inertia_kg_m2"  # the truth over time, where the run logs one (realism, events)
 # And what one run's layout (run_blueprint_file) reads: every plot of the recording.
 PLOT_COLUMNS = LOG_COLUMNS + ("euler_rad", "eta_d_filtered_rad", "nu_rad_s", "nu_d_rad_s", "tau_cmd_nm", "wrench_achieved",
                               "rotor_thrust_n")
@@ -102,7 +103,7 @@ def load_runs(run_dirs: list[str | Path], errors: list[str] | None = None) -> li
         try:
             summary = load_summary(f, SUMMARY_FIELDS)
             scenario_text = load_text(f, SCENARIO)
-            log = load_log(f, require=LOG_COLUMNS, columns=LOG_COLUMNS) if (f / LOG).exists() else None
+            log = load_log(f, require=LOG_COLUMNS, columns=LOG_COLUMNS + (TRUTH_COLUMN,)) if (f / LOG).exists() else None
         except RunFolderError as exc:
             if errors is None:
                 raise
@@ -154,8 +155,9 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
     titles: dict[str, str] = {}
     pending: list[tuple[str, Any]] = []  # (entity, style) logged after the blueprint
 
-    def line(origin: str, entity: str, t: np.ndarray, v: np.ndarray, name: str, rgb, reference: bool = False) -> None:
-        color = style.lighter(rgb, 0.35) if reference else rgb
+    def line(origin: str, entity: str, t: np.ndarray, v: np.ndarray, name: str, rgb, reference: bool = False,
+             lighten: bool = True) -> None:
+        color = style.lighter(rgb, 0.35) if reference and lighten else rgb
         pending.append((entity, rr.SeriesLines(names=name, widths=1.0 if reference else 2.0, colors=[color])))
         pending.append((entity, (t, np.asarray(v, dtype=float))))
         # A reference (true value) has no transient: ranged whole, like a single marker.
@@ -166,34 +168,47 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
         pending.append((entity, (np.array([t_s]), np.array([value], dtype=float))))
         plots.setdefault(origin, []).append((np.array([t_s]), np.array([value], dtype=float)))
 
+    truths = [_truth_of(run) for run in runs]
+    shared = _shared(truths)
     for k, run in enumerate(runs):
         rgb = style.RUN_RGB[k % len(style.RUN_RGB)]
         s, log = run.summary, run.log
-        true_i, true_w1 = np.array(s["inertia_true_kg_m2"], dtype=float), np.array(s["w1_true"], dtype=float)
         t_end = run.duration_s
+        t_true, inertia_true, w1_true = truths[k]
         for i, ix in enumerate(INERTIA):
             origin = f"compare/inertia/{ix}"
             titles[origin] = f"{ix}: each run's estimate and true value (kg·m²)"
             if log is not None:
                 line(origin, f"{origin}/{run.slug}/estimate", log["t_s"], log["w2_hat_kg_m2"][:, i], f"{run.label}: {ix} estimate (kg·m²)", rgb)
-                line(origin, f"{origin}/{run.slug}/true", log["t_s"], np.full(len(log["t_s"]), true_i[i]), f"{run.label}: {ix} true (kg·m²)", rgb, True)
             else:
                 point(origin, f"{origin}/{run.slug}/final", t_end, _num(s["inertia_final_estimate_kg_m2"][i]), f"{run.label}: {ix} final estimate, summary only (kg·m²)", rgb)
-                line(origin, f"{origin}/{run.slug}/true", np.array([0.0, t_end]), np.full(2, true_i[i]), f"{run.label}: {ix} true (kg·m²)", rgb, True)
+            if shared is None:
+                line(origin, f"{origin}/{run.slug}/true", t_true, inertia_true[:, i], f"{run.label}: {ix} true (kg·m²)", rgb, True)
         for i, a in enumerate(AXES):
             origin = f"compare/w1/{a}"
             titles[origin] = f"Ŵ1_{a}: each run's estimate and true value (1)"
             if log is not None:
                 line(origin, f"{origin}/{run.slug}/estimate", log["t_s"], log["w1_hat"][:, i], f"{run.label}: Ŵ1_{a} estimate (1)", rgb)
-                line(origin, f"{origin}/{run.slug}/true", log["t_s"], np.full(len(log["t_s"]), true_w1[i]), f"{run.label}: W1_{a} true (1)", rgb, True)
             else:
                 point(origin, f"{origin}/{run.slug}/final", t_end, _num(s["w1_final_estimate"][i]), f"{run.label}: Ŵ1_{a} final, summary only (1)", rgb)
+            if shared is None and log is not None:
+                line(origin, f"{origin}/{run.slug}/true", t_true, w1_true[:, i], f"{run.label}: W1_{a} true (1)", rgb, True)
         if log is not None:
             titles["compare/position_error"] = "Position error |pd − p| of each run (m)"
             titles["compare/rate_error"] = "Rate error |e| of each run (rad/s)"
             line("compare/position_error", f"compare/position_error/{run.slug}", log["t_s"], np.linalg.norm(log["pos_d_m"] - log["pos_m"], axis=1),
                  f"{run.label}: |pd − p| (m)", rgb)
             line("compare/rate_error", f"compare/rate_error/{run.slug}", log["t_s"], np.linalg.norm(log["e_rad_s"], axis=1), f"{run.label}: |e| (rad/s)", rgb)
+
+    if shared is not None:  # one truth for every run: drawn once, in no run's hue
+        t_true, inertia_true, w1_true = shared
+        for i, ix in enumerate(INERTIA):
+            line(f"compare/inertia/{ix}", f"compare/inertia/{ix}/true", t_true, inertia_true[:, i], f"{ix} true, all runs (kg·m²)",
+                 style.SHARED_TRUTH_RGB, True, lighten=False)
+        if any(r.log is not None for r in runs):
+            for i, a in enumerate(AXES):
+                line(f"compare/w1/{a}", f"compare/w1/{a}/true", t_true, w1_true[:, i], f"W1_{a} true, all runs (1)",
+                     style.SHARED_TRUTH_RGB, True, lighten=False)
 
     # Beyond a few runs a legend would cover the plot: the Runs table names each run's hue instead.
     legend = len(runs) <= MAX_LEGEND_RUNS
@@ -247,17 +262,56 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
     rec.disconnect()
 
 
+def _truth_of(run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A run's truth over time: (t (s), inertia (n, 3) kg·m², W1 (n, 3)); the logged series where
+    the plant changed, else the summary's truth held over the flight."""
+    s, log = run.summary, run.log
+    inertia = np.array(s["inertia_true_kg_m2"], dtype=float)
+    w1 = np.array(s["w1_true"], dtype=float)
+    if log is not None:
+        t = log["t_s"]
+        column = log.get(TRUTH_COLUMN)
+        if column is not None and column.shape == (len(t), 3) and len(t) and np.ptp(column, axis=0).max() > 0:
+            ix, iy, iz = column.T
+            return t, column, np.stack([(iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz], axis=1)
+        t = t[[0, -1]] if len(t) else np.array([0.0, run.duration_s])
+    else:
+        t = np.array([0.0, run.duration_s])
+    return t, np.tile(inertia, (len(t), 1)), np.tile(w1, (len(t), 1))
+
+
+def _shared(truths: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The one truth of every run (over the longest flight) when they all have the same one,
+    else None. Constant truths are compared by value; changing ones sample by sample."""
+    def constant(tr):
+        return np.ptp(tr[1], axis=0).max(initial=0.0) == 0 and np.ptp(tr[2], axis=0).max(initial=0.0) == 0
+
+    first = truths[0]
+    if all(constant(tr) for tr in truths):
+        if all(np.array_equal(tr[1][0], first[1][0]) and np.array_equal(tr[2][0], first[2][0], equal_nan=True) for tr in truths):
+            t_end = max(float(tr[0][-1]) for tr in truths)
+            return np.array([0.0, t_end]), first[1][[0, 0]], first[2][[0, 0]]
+        return None
+    if all(np.array_equal(tr[0], first[0]) and np.array_equal(tr[1], first[1]) for tr in truths):
+        return first
+    return None
+
+
 def runs_markdown(runs: list[Run]) -> str:
-    lines = ["| run | hue | scenario · variant · seed | status | verdict | final error Ix / Iy / Iz (%) | shown |", "|---|---|---|---|---|---|---|"]
+    # Four narrow columns: the table fits the panel beside the 3D view; the rest is one line per run.
+    lines = ["| run | hue | verdict | final error Ix / Iy / Iz (%) |", "|---|---|---|---|"]
+    details = []
     for k, r in enumerate(runs):
         s = r.summary
         err = " / ".join("n/a" if e is None else f"{e:+.2f}" for e in s["inertia_error_pct"])
         shown = "full log" if r.log is not None else "summary only"
         verdict = "pass" if s.get("expectations_passed") else "**FAIL**"
         hue = style.RUN_HUE_NAMES[k % len(style.RUN_HUE_NAMES)]
-        lines.append(f"| {r.label} | {hue} | {s['scenario']} · {s['variant']} · seed {s.get('seed', '?')} | {s['status']} | {verdict} | {err} | {shown} |")
+        lines.append(f"| {r.label} | {hue} | {verdict} | {err} |")
+        details.append(f"- **{r.label}**: {s['scenario']} · {s['variant']} · seed {s.get('seed', '?')}, status {s['status']}, {shown}")
+    lines += [""] + details
     lines += ["", "*summary only*: a sweep flight without flight.npz, shown by its final estimates (one marker each, at the end "
-              "of its flight) and its true values (lighter lines).", "",
+              "of its flight) and its true values (lighter lines; one grey line when every run has the same truth).", "",
               "Folders: " + ", ".join(f"`{r.folder}`" for r in runs)]
     return "\n".join(lines)
 
@@ -312,7 +366,7 @@ def open_viewer(files: list[str], serve: bool, keep_serving: bool = False, bind:
 def run_blueprint_file(run_dir: str | Path, path: str | Path, include_transient: bool) -> Path | None:
     """A ``.rbl`` layout for one run's recording with its y ranges recomputed (to include the
     transient), written atomically; None when the folder has no log."""
-    from quadadapt.results.recording import APPLICATION_ID, blueprint, plots_of_log, top_view_frame
+    from quadadapt.results.recording import APPLICATION_ID, add_event_marks, blueprint, event_marks, plots_of_log, top_view_frame
 
     run_dir = Path(run_dir)
     if not (run_dir / LOG).exists():
@@ -321,7 +375,9 @@ def run_blueprint_file(run_dir: str | Path, path: str | Path, include_transient:
     log = load_log(run_dir, require=PLOT_COLUMNS)
     limit = summary.get("rotor_thrust_limit_n")
     with np.errstate(all="ignore"):
-        plots = plots_of_log(log, np.array(summary["inertia_true_kg_m2"], dtype=float), np.array(summary["w1_true"], dtype=float), limit)
+        plots = plots_of_log(log, np.array(summary["inertia_true_kg_m2"], dtype=float), np.array(summary["w1_true"], dtype=float), limit,
+                             summary)
+        add_event_marks(plots, log["t_s"], event_marks(summary))
         center, height = top_view_frame(log["pos_m"], log["pos_d_m"])
         with atomic_path(path) as tmp:
             blueprint(log, plots, include_transient, center, height).save(APPLICATION_ID, str(tmp))
