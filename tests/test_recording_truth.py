@@ -169,8 +169,13 @@ def test_run_tab_lists_each_event_with_the_truth_after_and_reconvergence(flown):
     for e in summary["events"]:
         assert " / ".join(f"{x:.5f}" for x in e["inertia_true_kg_m2"]) in text
     assert "paper (control role)" in text and "| rls |" in text
+    # The estimators' final errors, each in a row of its own.
+    for name, e in summary["estimators"].items():
+        row = next(line for line in text.splitlines() if line.startswith(f"| {name} | {e['role']} |"))
+        assert " / ".join(f"{x:+.2f}" for x in e["error_pct"]) in row
     for name, key in (("paper (control role)", "control"), ("rls", "rls")):
-        row = next(line for line in text.splitlines() if line.startswith(f"| {name} |"))
+        events_part = text[text.index("### Events"):]
+        row = next(line for line in events_part.splitlines() if line.startswith(f"| {name} |"))
         cells = [c.strip() for c in row.strip("|").split("|")][1:]
         for cell, e in zip(cells, summary["events"]):
             again = e["estimators"][key]["time_to_reconverge_2pct_s"]

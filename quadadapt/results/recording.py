@@ -171,7 +171,7 @@ def event_marks(summary: dict[str, Any] | None, specs: list[Any] | None = None) 
 
 
 MARKER_DOTS = 48  # dots per vertical event marker and per y range it spans
-BAND_COLUMNS, BAND_ROWS = 24, 9  # dots of an interval band: times × values
+BAND_COLUMNS, BAND_ROWS = 8, 41  # dots of an interval band: times × values
 
 
 def marker_series(origin: str, marks: list[EventMark], y_ranges: list[tuple[float, float] | None]) -> Series | None:
@@ -191,8 +191,9 @@ def marker_series(origin: str, marks: list[EventMark], y_ranges: list[tuple[floa
 def _estimator_plots(log: dict[str, np.ndarray], truth: np.ndarray, summary: dict[str, Any] | None) -> list[Plot]:
     """One panel per estimator (the control role first, marked), each with its own y range: its
     signed error against the truth at that time (%) per axis, and its final 95 % interval as a
-    band over the last tenth of the flight where the method gives one (the summary holds the
-    final interval only)."""
+    band of dots around its final error in the last tenth of the flight (Ix, Iy, Iz side by side)
+    where the method gives one (the summary holds the final interval only): the band holds 0
+    when the interval holds the truth."""
     shadows = [k for k in log if k.startswith("est_") and k.endswith("_kg_m2") and np.ndim(log[k]) == 2]
     if not shadows:
         return []
@@ -219,7 +220,10 @@ def _estimator_plots(log: dict[str, np.ndarray], truth: np.ndarray, summary: dic
                 half = 100.0 * float(ci[i]) / final_truth[i]
                 # A band of dots (a grid over the last tenth of the flight): Rerun fills no area
                 # and draws one value per time of a line; one legend entry per axis.
-                t_band = np.linspace(t[tail][0], t[-1], BAND_COLUMNS)
+                # The three axes side by side in the last tenth (overlapping bands would hide each other).
+                t0, t1 = float(t[tail][0]), float(t[-1])
+                third = (t1 - t0) / 3.0
+                t_band = np.linspace(t0 + i * third, t0 + (i + 0.8) * third, BAND_COLUMNS)
                 y_band = error[-1, i] + np.linspace(-half, half, BAND_ROWS)
                 series.append(Series(f"{origin}/{ix}/ci95", np.tile(y_band, BAND_COLUMNS),
                                      f"{ix} final 95 % interval (%)", style.AXIS_RGB[i], True,
@@ -486,6 +490,22 @@ def _legend_markdown(arm_m: float, ref_n: float) -> str:
     ])
 
 
+def estimators_markdown(summary: dict[str, Any]) -> list[str]:
+    """Every estimator's final error (against the truth at the end) and whether its 95 % interval
+    holds that truth, where it has one: the Estimators tab's panels in numbers."""
+    estimators = {n: e for n, e in (summary.get("estimators") or {}).items() if isinstance(e, dict)}
+    if len(estimators) < 2:
+        return []
+    lines = ["", "### Estimators (final, against the truth at the end)",
+             "| estimator | role | error Ix / Iy / Iz (%) | 95 % interval holds the truth |", "|---|---|---|---|"]
+    for name, e in estimators.items():
+        err = " / ".join("n/a" if x is None else f"{x:+.2f}" for x in e.get("error_pct") or [])
+        covers = e.get("covers_truth")
+        held = "no interval" if covers is None else " / ".join("yes" if c else "**no**" for c in covers)
+        lines.append(f"| {name} | {e.get('role', '?')} | {err or 'n/a'} | {held} |")
+    return lines
+
+
 def events_markdown(summary: dict[str, Any], labels: list[str] | None = None) -> list[str]:
     """The summary's per-event table (what ``run`` prints per event, from the same entries of
     :func:`quadadapt.results.events.event_report`): when, what, the truth after, and per
@@ -505,8 +525,8 @@ def events_markdown(summary: dict[str, Any], labels: list[str] | None = None) ->
                      f"{'n/a' if mass is None else format(mass, '.3f')} |")
     names = list(dict.fromkeys(name for e in events for name in (e.get("estimators") or {})))
     if names:
-        lines += ["", "Back within 2 % of the new truth, per axis all, after each event (s; *no*: not before the next "
-                  "event or the end):", "",
+        lines += ["", "Time to come back within 2 % of the new truth on every axis, after each event (s; *no*: not "
+                  "before the next event or the end):", "",
                   "| estimator | " + " | ".join(f"after {e.get('applied_at_s', 0.0):.2f} s" for e in events) + " |",
                   "|---|" + "---|" * len(events)]
         control = next((n for n, e in (summary.get("estimators") or {}).items() if isinstance(e, dict) and e.get("role") == "control"), None)
@@ -530,7 +550,8 @@ def summary_markdown(summary: dict[str, Any], event_labels: list[str] | None = N
              f"**{verdict}** (status `{summary['status']}`)", ""]
     if summary.get("diverged_reason"):
         lines += [f"Diverged at t = {summary['diverged_at_s']:.3f} s: {summary['diverged_reason']}", ""]
-    lines += ["| axis | true (kg·m²) | initial | final | error % | offline | error % |", "|---|---|---|---|---|---|---|"]
+    true_head = "true at the end (kg·m²)" if summary.get("events") else "true (kg·m²)"  # a changing plant: which truth
+    lines += [f"| axis | {true_head} | initial | final | error % | offline | error % |", "|---|---|---|---|---|---|---|"]
     def num(key: str, i: int | None = None, spec: str = ".6f") -> str:
         value = summary.get(key)
         value = value[i] if i is not None and value is not None else value
@@ -547,6 +568,7 @@ def summary_markdown(summary: dict[str, Any], event_labels: list[str] | None = N
         value = f"{value:.4g}" if isinstance(value, float) else str(value)
         name = e["name"].replace("|", "\\|")  # a table cell: the bars of |x| escaped
         lines.append(f"| {name} | {value} | {'pass' if e['passed'] else '**FAIL**'} |")
+    lines += estimators_markdown(summary)
     lines += events_markdown(summary, event_labels)
     for w in summary.get("warnings", []):
         lines.append(f"- warning: {w}")
