@@ -480,11 +480,8 @@ def _legend_markdown(arm_m: float, ref_n: float) -> str:
         "",
         "### Plot colours",
         "- one hue per axis: **red** x · p · φ · Ix, **green** y · q · θ · Iy, **blue** z · r · ψ · Iz",
-        "- the lighter, thinner line of a hue is its reference (true at that time, desired, after the mixer, "
-        "a 95 % interval)",
-        "- **white dotted vertical line**: an event (the plant changed); the plot's legend names it, the Run tab "
-        "lists each with the truth after it and every estimator's re-convergence",
-        "- *Estimators*: one panel per estimator, each with its own y range; errors are against the truth at that time",
+        "- the lighter, thinner line of a hue is its reference (true at that time, desired, after the mixer)",
+        "- **white dotted line**: an event (named in the plot's legend; listed in the Run tab)",
         f"- y ranges leave out the first {style.TRANSIENT_S:g} s (the transient); "
         "`quadadapt view RUN --include-transient` includes it",
     ])
