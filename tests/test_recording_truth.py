@@ -198,6 +198,12 @@ def test_a_comparison_draws_a_shared_truth_once_in_no_runs_hue(flown, tmp_path):
         with np.load(drop / "flight.npz") as f:
             np.testing.assert_array_equal(series[truths[0]][1], f["true_inertia_kg_m2"][:, ("Ix", "Iy", "Iz").index(ix)])
     assert colour == int.from_bytes(bytes([*style.SHARED_TRUTH_RGB, 255]), "big")
+    # No two series of one comparison plot share a colour.
+    origins = [f"/compare/inertia/{ix}" for ix in ("Ix", "Iy", "Iz")] + [f"/compare/w1/{a}" for a in "xyz"]
+    for origin in origins + ["/compare/position_error", "/compare/rate_error"]:
+        colours = [c["SeriesLines:colors"][0][0] for e, c in static.items()
+                   if e.startswith(origin + "/") and "SeriesLines:colors" in c]
+        assert len(colours) >= 2 and len(colours) == len(set(colours)), origin
     # The Runs table keeps to four short columns (it was cut off on the right with seven).
     table = [line for line in runs_markdown(load_runs([drop, baseline])).splitlines() if line.startswith("|")]
     assert all(line.count("|") == 5 for line in table) and max(map(len, table)) < 60
@@ -217,3 +223,14 @@ def test_a_comparison_of_runs_with_different_truths_draws_each_in_its_runs_hue(f
     assert truths == ["/compare/inertia/Ix/drop/true", "/compare/inertia/Ix/lighter/true"]
     colours = [static[e]["SeriesLines:colors"][0][0] for e in truths]
     assert colours[0] != colours[1]
+
+
+def test_the_layout_recomputed_with_the_transient_has_the_recordings_plots(flown, tmp_path):
+    """``view --include-transient`` rebuilds the layout from the folder: the same time plots, the
+    events and estimator panels included (a plot missing there would show nothing)."""
+    from quadadapt.results.view import run_blueprint_file
+
+    drop, _ = flown
+    layout = run_blueprint_file(drop, tmp_path / "layout.rbl", True)
+    # The excitation plot needs the flight's model and nominal inertia: only the recording has it.
+    assert set(_views(layout)) == set(_views(drop / "recording.rrd")) - {"plots/excitation"}

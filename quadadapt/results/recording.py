@@ -8,7 +8,10 @@ name that says scenario, variant and seed.
 
 Layout: ``world/`` is the 3D scene (vehicle geometry read from the compiled MJCF, its pose over
 time, rotor thrust arrows scaled to the arm length, the flown and desired trails up to now, the
-current setpoint, a ground grid); ``plots/`` holds the time series (style: :mod:`style`);
+current setpoint, a ground grid); ``plots/`` holds the time series (style: :mod:`style`): the
+truth is the logged series where events change the plant, every error is against the truth at
+that time, every time plot marks each event (``<plot>/events``: a dotted vertical line named in
+its legend), and the Estimators tab gives each estimator a panel with its own y range;
 ``run/`` the resolved scenario, the summary with its verdict and the legend, as text documents.
 The blueprint embedded in the file opens with a chase view and a top view beside tabs of plots.
 Rerun quaternions are xyzw; MuJoCo's are wxyz: converted here and nowhere else.

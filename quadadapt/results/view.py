@@ -4,7 +4,8 @@ A comparison is a recording of its own (application :data:`recording.COMPARISON_
 its own layout, so that a viewer holding a run's layout does not apply it to a comparison; an id
 derived from the runs' ids, a name listing them), built from each run folder's ``summary.json``
 and, where the folder has one, ``flight.npz``: each estimate of each run on the same plot, the
-series named by run, one hue per run (its true value the same hue, lighter). A sweep flight
+series named by run, one hue per run. A truth every run shares (the logged series where events
+change the plant) is drawn once, in grey; different truths each in its run's hue, lighter. A sweep flight
 folder (``summary.json`` and ``scenario.yaml``, no log) contributes its final estimate as one
 marker at the end of its flight and its true value as a line; the *Runs* document says which
 runs are shown in full and which by their summary only.
