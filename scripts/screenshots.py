@@ -7,8 +7,9 @@ and zoo scenarios (``payload-drop``, ``rotor-loss``, ``identify-realistic``, ``z
 DIR (default: a temporary folder) unless they are there, then opens them in a headless Rerun
 viewer (software Vulkan: needs ``apt-get install -y mesa-vulkan-drivers`` on a machine without a
 GPU) and saves: each plot tab at the end of the flight, the 3D views at several times, the
-two-run comparison, a comparison with the sweep's flights (summary only), and per changing-plant
-or zoo scenario its Identification, Estimators and Run tabs. ``--duration`` shortens every
+two-run comparison, a comparison with the sweep's flights (summary only), per changing-plant or
+zoo scenario its Identification, Estimators and Run tabs, and payload-drop's adaptive run against
+its fixed-nominal baseline. ``--duration`` shortens every
 scenario flight (events moved to half of it), for a quick look; the checked-in pictures use the
 shipped durations. Every PNG is downscaled and palette-quantised to stay small.
 """
@@ -25,7 +26,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from quadadapt.results.run_folder import RECORDING, SUMMARY, run_scenario  # noqa: E402
+from quadadapt.results.run_folder import RECORDING, SUMMARY, load_summary, run_scenario  # noqa: E402
 
 
 def _fly(runs: Path) -> tuple[Path, Path]:
@@ -193,8 +194,6 @@ def main() -> int:
         if not shots:
             continue
         folder = _fly_scenario(name, runs, args.duration)
-        from quadadapt.results.run_folder import load_summary
-
         end_s = float(load_summary(folder)["sim_time_s"]) - 0.01
         # A fresh viewer per recording: a viewer keeps the first layout it saw for an application id.
         shooter = Shooter(args.port + 2 + k, tmp)
@@ -204,6 +203,27 @@ def main() -> int:
             for tab, shot in shots:
                 shooter.tab(tab)
                 shooter.shot(shot, end_s, 1400, out)
+        finally:
+            shooter.quit()
+    if want("payload-drop_compare"):
+        # The adaptive law against its fixed-nominal baseline on the changing plant: one truth, stepping.
+        from quadadapt.assets import find_scenario
+        from quadadapt.results.view import write_comparison
+        from quadadapt.scenario import load_scenario
+
+        adaptive = _fly_scenario("payload-drop", runs, args.duration)
+        baseline = runs / (adaptive.name + "-fixed-nominal")
+        if not (baseline / SUMMARY).is_file():
+            scenario = load_scenario(adaptive / "scenario.yaml").with_variant("fixed-nominal")
+            print(f"flying {scenario.name} (fixed-nominal) -> {baseline}", flush=True)
+            run_scenario(scenario, baseline)
+        rrd = write_comparison([adaptive, baseline], tmp / "compare_payload_drop.rrd")
+        end_s = float(load_summary(adaptive)["sim_time_s"]) - 0.01
+        shooter = Shooter(args.port + 2 + len(SCENARIO_SHOTS), tmp)
+        try:
+            shooter.open(rrd)
+            time.sleep(6.0)
+            shooter.shot("payload-drop_compare", end_s, 1400, out)
         finally:
             shooter.quit()
     return 0

@@ -198,6 +198,12 @@ def test_a_comparison_draws_a_shared_truth_once_in_no_runs_hue(flown, tmp_path):
         with np.load(drop / "flight.npz") as f:
             np.testing.assert_array_equal(series[truths[0]][1], f["true_inertia_kg_m2"][:, ("Ix", "Iy", "Iz").index(ix)])
     assert colour == int.from_bytes(bytes([*style.SHARED_TRUTH_RGB, 255]), "big")
+    # The runs' events are marked on every comparison plot (they share both: no run named).
+    summary = json.loads((drop / "summary.json").read_text())
+    for origin in ("/compare/inertia/Ix", "/compare/w1/y", "/compare/rate_error"):
+        t, _ = series[f"{origin}/events"]
+        np.testing.assert_allclose(np.unique(t), sorted(e["applied_at_s"] for e in summary["events"]), atol=1e-9)
+        assert static[f"{origin}/events"]["SeriesPoints:names"][0][0] == "events: payload attach 0 s, payload drop 0.3 s"
     # No two series of one comparison plot share a colour.
     origins = [f"/compare/inertia/{ix}" for ix in ("Ix", "Iy", "Iz")] + [f"/compare/w1/{a}" for a in "xyz"]
     for origin in origins + ["/compare/position_error", "/compare/rate_error"]:

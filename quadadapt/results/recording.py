@@ -135,8 +135,9 @@ def short_event(applied: dict[str, Any], spec: Any = None) -> str:
     kind = applied.get("type", "event")
     if kind == "payload":
         return f"payload {getattr(spec, 'action', '')}".strip()
-    if kind == "rotor_loss" and spec is not None:
-        return f"{spec.rotor} −{100 * spec.fraction:g} %"
+    rotor, fraction = getattr(spec, "rotor", None), getattr(spec, "fraction", None)
+    if kind == "rotor_loss" and rotor is not None and fraction is not None:
+        return f"{rotor} −{100 * fraction:g} %"
     return {"inertia_step": "inertia step", "gyro_bias_step": "gyro bias", "rotor_loss": "rotor loss"}.get(kind, str(kind))
 
 
@@ -146,16 +147,16 @@ def describe_event(applied: dict[str, Any], spec: Any = None) -> str:
     kind = applied.get("type", "event")
     if kind == "payload":
         action = getattr(spec, "action", None)
+        action = action if isinstance(action, str) else None
         mass = getattr(spec, "mass_kg", None)
         what = f"payload {action}" if action else "payload"
-        return what + (f" {mass:g} kg" if mass is not None else "")
+        return what + (f" {mass:g} kg" if isinstance(mass, (int, float)) else "")
     if kind == "inertia_step":
         scale = getattr(spec, "inertia_scale", None)
-        return "inertia step" + (" ×(" + ", ".join(f"{x:g}" for x in scale) + ")" if scale is not None else "")
+        return "inertia step" + (" ×(" + ", ".join(f"{x:g}" for x in scale) + ")" if isinstance(scale, (list, tuple)) else "")
     if kind == "rotor_loss":
-        if spec is not None:
-            return f"{spec.rotor} loses {100 * spec.fraction:g} %"
-        return "rotor loss"
+        rotor, fraction = getattr(spec, "rotor", None), getattr(spec, "fraction", None)
+        return f"{rotor} loses {100 * fraction:g} %" if rotor is not None and fraction is not None else "rotor loss"
     if kind == "gyro_bias_step":
         return "gyro bias step"
     return str(kind)
@@ -184,7 +185,9 @@ def marker_series(origin: str, marks: list[EventMark], y_ranges: list[tuple[floa
     ranges = [r for r in y_ranges if r is not None and np.isfinite(r).all()]
     if not marks or not ranges:
         return None
-    ys = np.unique(np.concatenate([np.linspace(lo, hi, MARKER_DOTS) for lo, hi in ranges]))
+    # Each range widened by half its span both ways: the view adds room for its legend above the
+    # data, and dots beyond the view are clipped, not drawn.
+    ys = np.unique(np.concatenate([np.linspace(lo - 0.5 * (hi - lo), hi + 0.5 * (hi - lo), MARKER_DOTS) for lo, hi in ranges]))
     t = np.repeat([m.t_s for m in marks], len(ys))
     v = np.tile(ys, len(marks))
     label = ("event" if len(marks) == 1 else "events") + ": " + ", ".join(f"{m.short} {_seconds(m.t_s)}" for m in marks)

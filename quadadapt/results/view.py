@@ -25,7 +25,8 @@ import shutil
 import subprocess
 import sys
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from types import SimpleNamespace
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +49,7 @@ class Run:
     summary: dict[str, Any]
     log: dict[str, np.ndarray] | None
     recording_id: str
+    event_specs: list = field(default_factory=list)  # the scenario's events, sorted by time (labels only)
 
     @property
     def duration_s(self) -> float:
@@ -119,7 +121,7 @@ def load_runs(run_dirs: list[str | Path], errors: list[str] | None = None) -> li
         if scenario_text is None:
             scenario_text = json.dumps(summary, sort_keys=True)
         slug = re.sub(r"[^A-Za-z0-9_-]+", "_", label).strip("_") or "run"
-        runs.append(Run(f, label, slug, summary, log, recording_id(f, scenario_text)))
+        runs.append(Run(f, label, slug, summary, log, recording_id(f, scenario_text), _event_specs(scenario_text)))
     return runs
 
 
@@ -146,7 +148,7 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from quadadapt.results.recording import COMPARISON_APPLICATION_ID, TIMELINE, log_ground, path_bounds
+    from quadadapt.results.recording import COMPARISON_APPLICATION_ID, TIMELINE, log_ground, marker_series, path_bounds
 
     comparison_id = str(uuid.uuid5(uuid.NAMESPACE_URL, "quadadapt-compare:" + ",".join(r.recording_id for r in runs)))
     rec = rr.RecordingStream(COMPARISON_APPLICATION_ID, recording_id=comparison_id)
@@ -214,6 +216,16 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
     # Beyond a few runs a legend would cover the plot: the Runs table names each run's hue instead.
     legend = len(runs) <= MAX_LEGEND_RUNS
 
+    # Every run's events marked on every plot (a dotted vertical line, as in a run's recording),
+    # across the plot's steady and whole ranges; drawn after the ranges are taken, not in them.
+    marks = _comparison_marks(runs)
+    for origin, data in list(plots.items()):
+        ranges = [_union([style.steady_range(t, [v], whole or len(t) < 2, pad=0.0) for t, v in data]) for whole in (False, True)]
+        mark = marker_series(origin, marks, ranges)
+        if mark is not None:
+            pending.append((mark.path, rr.SeriesPoints(names=mark.name, colors=[mark.color], markers="circle", marker_sizes=1.2)))
+            pending.append((mark.path, (mark.t, mark.values)))
+
     def view(origin: str, rows: int = 3) -> rrb.TimeSeriesView:
         data = plots.get(origin, [])
         raw = _union([style.steady_range(t, [v], include_transient or len(t) < 2, pad=0.0) for t, v in data])
@@ -261,6 +273,39 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
     rec.log("compare/runs", rr.TextDocument(runs_markdown(runs), media_type=rr.MediaType.MARKDOWN), static=True)
     rec.flush()
     rec.disconnect()
+
+
+def _event_specs(scenario_text: str) -> list:
+    """The events of a run's scenario text, sorted by time, as plain records (for their labels:
+    a payload's action, a rotor's name); none where the text cannot be read."""
+    import yaml
+
+    try:
+        raw = yaml.safe_load(scenario_text)
+    except yaml.YAMLError:
+        return []
+    events = raw.get("events") if isinstance(raw, dict) else None
+    if not isinstance(events, list):
+        return []
+    specs = [SimpleNamespace(**e) for e in events if isinstance(e, dict) and isinstance(e.get("t_s"), (int, float))]
+    return sorted(specs, key=lambda e: e.t_s)
+
+
+def _comparison_marks(runs: list[Run]) -> list:
+    """The events of every run (one mark per distinct time and kind; the run named where not every
+    run has it)."""
+    from quadadapt.results.recording import EventMark, event_marks
+
+    per_run = [event_marks(r.summary, r.event_specs) for r in runs]
+    seen: dict[tuple[float, str], list[str]] = {}
+    for run, marks in zip(runs, per_run):
+        for m in marks:
+            seen.setdefault((round(m.t_s, 9), m.short), []).append(run.label)
+    out = []
+    for (t_s, short), labels in sorted(seen.items()):
+        who = "" if len(labels) == len(runs) else f" ({', '.join(labels)})"
+        out.append(EventMark(t_s, short + who, short + who))
+    return out
 
 
 def _truth_of(run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
