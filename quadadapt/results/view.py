@@ -163,8 +163,15 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
         color = style.lighter(rgb, 0.35) if reference and lighten else rgb
         pending.append((entity, rr.SeriesLines(names=name, widths=1.0 if reference else 2.0, colors=[color])))
         pending.append((entity, (t, np.asarray(v, dtype=float))))
-        # A reference (true value) has no transient: ranged whole, like a single marker.
-        plots.setdefault(origin, []).append((t[[0, -1]], np.asarray(v, dtype=float)[[0, -1]]) if reference else (t, np.asarray(v, dtype=float)))
+        # A reference (true value) has no transient: ranged whole (its least and greatest value, at
+        # the end, so the transient cut keeps both: a truth that steps at an event is held whole).
+        v = np.asarray(v, dtype=float)
+        if reference:
+            finite = v[np.isfinite(v)]
+            if finite.size:
+                plots.setdefault(origin, []).append((np.array([t[-1], t[-1]]), np.array([finite.min(), finite.max()])))
+        else:
+            plots.setdefault(origin, []).append((t, v))
 
     def point(origin: str, entity: str, t_s: float, value: float, name: str, rgb) -> None:
         pending.append((entity, rr.SeriesPoints(names=name, colors=[rgb], markers="circle", marker_sizes=6.0)))
