@@ -26,7 +26,12 @@ ROTOR_RGB = (OKABE_ITO_RGB[0], OKABE_ITO_RGB[1], OKABE_ITO_RGB[2], OKABE_ITO_RGB
 # Shadow estimators beside the control-role one (drawn in the axis hue): hues no axis uses.
 ESTIMATOR_RGB = ((152, 78, 163), (255, 127, 0), (166, 86, 40), (247, 129, 191), (23, 190, 207), (188, 189, 34))
 NEUTRAL_RGB = (150, 150, 150)
-EVENT_RGB = (40, 40, 40)  # an event's marker and label: near black, a hue no series uses
+# An event's marker and label, a hue no series uses: near black in the figures (white paper),
+# near white in the recording (dotted vertical lines on Rerun's dark background).
+EVENT_RGB = (40, 40, 40)
+RECORDING_EVENT_RGB = (235, 235, 235)
+# A truth shared by every run of a comparison: drawn once, in no run's hue.
+SHARED_TRUTH_RGB = (200, 200, 200)
 FLOWN_RGB = (255, 90, 60)
 DESIRED_RGB = (80, 160, 255)
 SETPOINT_RGB = (40, 220, 255)

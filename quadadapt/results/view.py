@@ -4,7 +4,8 @@ A comparison is a recording of its own (application :data:`recording.COMPARISON_
 its own layout, so that a viewer holding a run's layout does not apply it to a comparison; an id
 derived from the runs' ids, a name listing them), built from each run folder's ``summary.json``
 and, where the folder has one, ``flight.npz``: each estimate of each run on the same plot, the
-series named by run, one hue per run (its true value the same hue, lighter). A sweep flight
+series named by run, one hue per run. A truth every run shares (the logged series where events
+change the plant) is drawn once, in grey; different truths each in its run's hue, lighter. A sweep flight
 folder (``summary.json`` and ``scenario.yaml``, no log) contributes its final estimate as one
 marker at the end of its flight and its true value as a line; the *Runs* document says which
 runs are shown in full and which by their summary only.
@@ -24,7 +25,8 @@ import shutil
 import subprocess
 import sys
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from types import SimpleNamespace
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +49,7 @@ class Run:
     summary: dict[str, Any]
     log: dict[str, np.ndarray] | None
     recording_id: str
+    event_specs: list = field(default_factory=list)  # the scenario's events, sorted by time (labels only)
 
     @property
     def duration_s(self) -> float:
@@ -138,6 +141,7 @@ def expand_run_dirs(run_dirs: list[str | Path]) -> tuple[list[Path], list[str]]:
 SUMMARY_FIELDS = ("scenario", "variant", "status", "seed", "expectations_passed", "sim_time_s", "inertia_true_kg_m2",
                   "w1_true", "inertia_final_estimate_kg_m2", "w1_final_estimate", "inertia_error_pct")
 LOG_COLUMNS = ("t_s", "w2_hat_kg_m2", "w1_hat", "pos_m", "pos_d_m", "e_rad_s")
+TRUTH_COLUMN = "true_inertia_kg_m2"  # the truth over time, where the run logs one (realism, events)
 # And what one run's layout (run_blueprint_file) reads: every plot of the recording.
 PLOT_COLUMNS = LOG_COLUMNS + ("euler_rad", "eta_d_filtered_rad", "nu_rad_s", "nu_d_rad_s", "tau_cmd_nm", "wrench_achieved",
                               "rotor_thrust_n")
@@ -160,7 +164,7 @@ def load_runs(run_dirs: list[str | Path], errors: list[str] | None = None) -> li
         try:
             summary = load_summary(f, SUMMARY_FIELDS)
             scenario_text = load_text(f, SCENARIO)
-            log = load_log(f, require=LOG_COLUMNS, columns=LOG_COLUMNS) if (f / LOG).exists() else None
+            log = load_log(f, require=LOG_COLUMNS, columns=LOG_COLUMNS + (TRUTH_COLUMN,)) if (f / LOG).exists() else None
         except RunFolderError as exc:
             if errors is None:
                 raise
@@ -188,7 +192,7 @@ def load_runs(run_dirs: list[str | Path], errors: list[str] | None = None) -> li
         slug = re.sub(r"[^A-Za-z0-9_-]+", "_", label).strip("_") or "run"
         if group is not None:
             label, slug = group
-        runs.append(Run(f, label, slug, summary, log, recording_id(f, scenario_text)))
+        runs.append(Run(f, label, slug, summary, log, recording_id(f, scenario_text), _event_specs(scenario_text)))
     return runs
 
 
@@ -215,7 +219,7 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
     import rerun as rr
     import rerun.blueprint as rrb
 
-    from quadadapt.results.recording import COMPARISON_APPLICATION_ID, TIMELINE, log_ground, path_bounds
+    from quadadapt.results.recording import COMPARISON_APPLICATION_ID, TIMELINE, log_ground, marker_series, path_bounds
 
     comparison_id = str(uuid.uuid5(uuid.NAMESPACE_URL, "quadadapt-compare:" + ",".join(r.recording_id for r in runs)))
     rec = rr.RecordingStream(COMPARISON_APPLICATION_ID, recording_id=comparison_id)
@@ -225,40 +229,51 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
     titles: dict[str, str] = {}
     pending: list[tuple[str, Any]] = []  # (entity, style) logged after the blueprint
 
-    def line(origin: str, entity: str, t: np.ndarray, v: np.ndarray, name: str, rgb, reference: bool = False) -> None:
-        color = style.lighter(rgb, 0.35) if reference else rgb
+    def line(origin: str, entity: str, t: np.ndarray, v: np.ndarray, name: str, rgb, reference: bool = False,
+             lighten: bool = True) -> None:
+        color = style.lighter(rgb, 0.35) if reference and lighten else rgb
         pending.append((entity, rr.SeriesLines(names=name, widths=1.0 if reference else 2.0, colors=[color])))
         pending.append((entity, (t, np.asarray(v, dtype=float))))
-        # A reference (true value) has no transient: ranged whole, like a single marker.
-        plots.setdefault(origin, []).append((t[[0, -1]], np.asarray(v, dtype=float)[[0, -1]]) if reference else (t, np.asarray(v, dtype=float)))
+        # A reference (true value) has no transient: ranged whole (its least and greatest value, at
+        # the end, so the transient cut keeps both: a truth that steps at an event is held whole).
+        v = np.asarray(v, dtype=float)
+        if reference:
+            finite = v[np.isfinite(v)]
+            if finite.size:
+                plots.setdefault(origin, []).append((np.array([t[-1], t[-1]]), np.array([finite.min(), finite.max()])))
+        else:
+            plots.setdefault(origin, []).append((t, v))
 
     def point(origin: str, entity: str, t_s: float, value: float, name: str, rgb) -> None:
         pending.append((entity, rr.SeriesPoints(names=name, colors=[rgb], markers="circle", marker_sizes=6.0)))
         pending.append((entity, (np.array([t_s]), np.array([value], dtype=float))))
         plots.setdefault(origin, []).append((np.array([t_s]), np.array([value], dtype=float)))
 
+    truths = [_truth_of(run) for run in runs]
+    shared = _shared(truths)
     for k, run in enumerate(runs):
         rgb = style.RUN_RGB[k % len(style.RUN_RGB)]
         s, log = run.summary, run.log
-        true_i, true_w1 = np.array(s["inertia_true_kg_m2"], dtype=float), np.array(s["w1_true"], dtype=float)
         t_end = run.duration_s
+        t_true, inertia_true, w1_true = truths[k]
         for i, ix in enumerate(INERTIA):
             origin = f"compare/inertia/{ix}"
             titles[origin] = f"{ix}: each run's estimate and true value (kg·m²)"
             if log is not None:
                 line(origin, f"{origin}/{run.slug}/estimate", log["t_s"], log["w2_hat_kg_m2"][:, i], f"{run.label}: {ix} estimate (kg·m²)", rgb)
-                line(origin, f"{origin}/{run.slug}/true", log["t_s"], np.full(len(log["t_s"]), true_i[i]), f"{run.label}: {ix} true (kg·m²)", rgb, True)
             else:
                 point(origin, f"{origin}/{run.slug}/final", t_end, _num(s["inertia_final_estimate_kg_m2"][i]), f"{run.label}: {ix} final estimate, summary only (kg·m²)", rgb)
-                line(origin, f"{origin}/{run.slug}/true", np.array([0.0, t_end]), np.full(2, true_i[i]), f"{run.label}: {ix} true (kg·m²)", rgb, True)
+            if shared is None:
+                line(origin, f"{origin}/{run.slug}/true", t_true, inertia_true[:, i], f"{run.label}: {ix} true (kg·m²)", rgb, True)
         for i, a in enumerate(AXES):
             origin = f"compare/w1/{a}"
             titles[origin] = f"Ŵ1_{a}: each run's estimate and true value (1)"
             if log is not None:
                 line(origin, f"{origin}/{run.slug}/estimate", log["t_s"], log["w1_hat"][:, i], f"{run.label}: Ŵ1_{a} estimate (1)", rgb)
-                line(origin, f"{origin}/{run.slug}/true", log["t_s"], np.full(len(log["t_s"]), true_w1[i]), f"{run.label}: W1_{a} true (1)", rgb, True)
             else:
                 point(origin, f"{origin}/{run.slug}/final", t_end, _num(s["w1_final_estimate"][i]), f"{run.label}: Ŵ1_{a} final, summary only (1)", rgb)
+            if shared is None and log is not None:
+                line(origin, f"{origin}/{run.slug}/true", t_true, w1_true[:, i], f"{run.label}: W1_{a} true (1)", rgb, True)
         if log is not None:
             titles["compare/position_error"] = "Position error |pd − p| of each run (m)"
             titles["compare/rate_error"] = "Rate error |e| of each run (rad/s)"
@@ -266,8 +281,28 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
                  f"{run.label}: |pd − p| (m)", rgb)
             line("compare/rate_error", f"compare/rate_error/{run.slug}", log["t_s"], np.linalg.norm(log["e_rad_s"], axis=1), f"{run.label}: |e| (rad/s)", rgb)
 
+    if shared is not None:  # one truth for every run: drawn once, in no run's hue
+        t_true, inertia_true, w1_true = shared
+        for i, ix in enumerate(INERTIA):
+            line(f"compare/inertia/{ix}", f"compare/inertia/{ix}/true", t_true, inertia_true[:, i], f"{ix} true, all runs (kg·m²)",
+                 style.SHARED_TRUTH_RGB, True, lighten=False)
+        if any(r.log is not None for r in runs):
+            for i, a in enumerate(AXES):
+                line(f"compare/w1/{a}", f"compare/w1/{a}/true", t_true, w1_true[:, i], f"W1_{a} true, all runs (1)",
+                     style.SHARED_TRUTH_RGB, True, lighten=False)
+
     # Beyond a few runs a legend would cover the plot: the Runs table names each run's hue instead.
     legend = len(runs) <= MAX_LEGEND_RUNS
+
+    # Every run's events marked on every plot (a dotted vertical line, as in a run's recording),
+    # across the plot's steady and whole ranges; drawn after the ranges are taken, not in them.
+    marks = _comparison_marks(runs)
+    for origin, data in list(plots.items()):
+        ranges = [_union([style.steady_range(t, [v], whole or len(t) < 2, pad=0.0) for t, v in data]) for whole in (False, True)]
+        mark = marker_series(origin, marks, ranges)
+        if mark is not None:
+            pending.append((mark.path, rr.SeriesPoints(names=mark.name, colors=[mark.color], markers="circle", marker_sizes=1.2)))
+            pending.append((mark.path, (mark.t, mark.values)))
 
     def view(origin: str, rows: int = 3) -> rrb.TimeSeriesView:
         data = plots.get(origin, [])
@@ -318,17 +353,89 @@ def _write_comparison(runs: list[Run], path: Path, include_transient: bool) -> N
     rec.disconnect()
 
 
+def _event_specs(scenario_text: str) -> list:
+    """The events of a run's scenario text, sorted by time, as plain records (for their labels:
+    a payload's action, a rotor's name); none where the text cannot be read."""
+    import yaml
+
+    try:
+        raw = yaml.safe_load(scenario_text)
+    except yaml.YAMLError:
+        return []
+    events = raw.get("events") if isinstance(raw, dict) else None
+    if not isinstance(events, list):
+        return []
+    specs = [SimpleNamespace(**e) for e in events if isinstance(e, dict) and isinstance(e.get("t_s"), (int, float))]
+    return sorted(specs, key=lambda e: e.t_s)
+
+
+def _comparison_marks(runs: list[Run]) -> list:
+    """The events of every run (one mark per distinct time and kind; the run named where not every
+    run has it)."""
+    from quadadapt.results.recording import EventMark, event_marks
+
+    per_run = [event_marks(r.summary, r.event_specs) for r in runs]
+    seen: dict[tuple[float, str], list[str]] = {}
+    for run, marks in zip(runs, per_run):
+        for m in marks:
+            seen.setdefault((round(m.t_s, 9), m.short), []).append(run.label)
+    out = []
+    for (t_s, short), labels in sorted(seen.items()):
+        who = "" if len(labels) == len(runs) else f" ({', '.join(labels)})"
+        out.append(EventMark(t_s, short + who, short + who))
+    return out
+
+
+def _truth_of(run: Run) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A run's truth over time: (t (s), inertia (n, 3) kg·m², W1 (n, 3)); the logged series where
+    the plant changed, else the summary's truth held over the flight."""
+    s, log = run.summary, run.log
+    inertia = np.array(s["inertia_true_kg_m2"], dtype=float)
+    w1 = np.array(s["w1_true"], dtype=float)
+    if log is not None:
+        t = log["t_s"]
+        column = log.get(TRUTH_COLUMN)
+        if column is not None and column.shape == (len(t), 3) and len(t) and np.ptp(column, axis=0).max() > 0:
+            ix, iy, iz = column.T
+            return t, column, np.stack([(iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz], axis=1)
+        t = t[[0, -1]] if len(t) else np.array([0.0, run.duration_s])
+    else:
+        t = np.array([0.0, run.duration_s])
+    return t, np.tile(inertia, (len(t), 1)), np.tile(w1, (len(t), 1))
+
+
+def _shared(truths: list[tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The one truth of every run (over the longest flight) when they all have the same one,
+    else None. Constant truths are compared by value; changing ones sample by sample."""
+    def constant(tr):
+        return np.ptp(tr[1], axis=0).max(initial=0.0) == 0 and np.ptp(tr[2], axis=0).max(initial=0.0) == 0
+
+    first = truths[0]
+    if all(constant(tr) for tr in truths):
+        if all(np.array_equal(tr[1][0], first[1][0]) and np.array_equal(tr[2][0], first[2][0], equal_nan=True) for tr in truths):
+            t_end = max(float(tr[0][-1]) for tr in truths)
+            return np.array([0.0, t_end]), first[1][[0, 0]], first[2][[0, 0]]
+        return None
+    if all(np.array_equal(tr[0], first[0]) and np.array_equal(tr[1], first[1]) for tr in truths):
+        return first
+    return None
+
+
 def runs_markdown(runs: list[Run]) -> str:
-    lines = ["| run | hue | scenario · variant · seed | status | verdict | final error Ix / Iy / Iz (%) | shown |", "|---|---|---|---|---|---|---|"]
+    # Four narrow columns: the table fits the panel beside the 3D view; the rest is one line per run.
+    lines = ["| run | hue | verdict | final error Ix / Iy / Iz (%) |", "|---|---|---|---|"]
+    details = []
     for k, r in enumerate(runs):
         s = r.summary
         err = " / ".join("n/a" if e is None else f"{e:+.2f}" for e in s["inertia_error_pct"])
         shown = "full log" if r.log is not None else "summary only"
         verdict = "pass" if s.get("expectations_passed") else "**FAIL**"
         hue = style.RUN_HUE_NAMES[k % len(style.RUN_HUE_NAMES)]
-        lines.append(f"| {r.label} | {hue} | {s['scenario']} · {s['variant']} · seed {s.get('seed', '?')} | {s['status']} | {verdict} | {err} | {shown} |")
+        lines.append(f"| {r.label} | {hue} | {verdict} | {err} |")
+        details.append(f"- **{r.label}**: {s['scenario']} · {s['variant']} · seed {s.get('seed', '?')}, status {s['status']}, {shown}")
+    lines += [""] + details
     lines += ["", "*summary only*: a sweep flight without flight.npz, shown by its final estimates (one marker each, at the end "
-              "of its flight) and its true values (lighter lines).", "",
+              "of its flight) and its true values (lighter lines; one grey line when every run has the same truth).", "",
               "Folders: " + ", ".join(f"`{r.folder}`" for r in runs)]
     return "\n".join(lines)
 
@@ -383,7 +490,7 @@ def open_viewer(files: list[str], serve: bool, keep_serving: bool = False, bind:
 def run_blueprint_file(run_dir: str | Path, path: str | Path, include_transient: bool) -> Path | None:
     """A ``.rbl`` layout for one run's recording with its y ranges recomputed (to include the
     transient), written atomically; None when the folder has no log."""
-    from quadadapt.results.recording import APPLICATION_ID, blueprint, plots_of_log, top_view_frame
+    from quadadapt.results.recording import APPLICATION_ID, add_event_marks, blueprint, event_marks, plots_of_log, top_view_frame
 
     run_dir = Path(run_dir)
     if not (run_dir / LOG).exists():
@@ -392,7 +499,9 @@ def run_blueprint_file(run_dir: str | Path, path: str | Path, include_transient:
     log = load_log(run_dir, require=PLOT_COLUMNS)
     limit = summary.get("rotor_thrust_limit_n")
     with np.errstate(all="ignore"):
-        plots = plots_of_log(log, np.array(summary["inertia_true_kg_m2"], dtype=float), np.array(summary["w1_true"], dtype=float), limit)
+        plots = plots_of_log(log, np.array(summary["inertia_true_kg_m2"], dtype=float), np.array(summary["w1_true"], dtype=float), limit,
+                             summary)
+        add_event_marks(plots, log["t_s"], event_marks(summary))
         center, height = top_view_frame(log["pos_m"], log["pos_d_m"])
         with atomic_path(path) as tmp:
             blueprint(log, plots, include_transient, center, height).save(APPLICATION_ID, str(tmp))
