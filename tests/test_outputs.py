@@ -188,3 +188,16 @@ def test_baseline_folders_are_checked_before_the_main_flight(tmp_path, capsys):
     captured = capsys.readouterr()
     assert code == 2 and "r-fixed-true" in captured.err and "flying" not in captured.out
     assert not (tmp_path / "r").exists() and (tmp_path / "r-fixed-true" / "notes.txt").read_text() == "mine"
+
+
+def test_a_users_picture_in_a_runs_figures_folder_stops_a_rerun(tmp_path, capsys):
+    target = tmp_path / "run"
+    (tmp_path / "s.yaml").write_text(SHORT.replace("duration_s: 0.01", "duration_s: 0.05"))  # figures need 2 samples
+    assert _fly(tmp_path, str(target), capsys)[0] == 0
+    assert main(["figures", str(target)]) == 0
+    capsys.readouterr()
+    assert _fly(tmp_path, str(target), capsys)[0] == 0  # figures quadadapt drew: replaced with the run
+    assert main(["figures", str(target)]) == 0
+    (target / "figures" / "photo.png").write_bytes(b"mine")
+    code, err = _fly(tmp_path, str(target), capsys)
+    assert code == 2 and (target / "figures" / "photo.png").read_bytes() == b"mine"

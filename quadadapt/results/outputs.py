@@ -46,6 +46,9 @@ KNOWN_ENTRIES: dict[str, frozenset[str]] = {
     "figures": frozenset({"figures.json"}),
 }
 _FIGURE_SUFFIXES = (".png", ".pdf", ".svg")
+# The names quadadapt gives its figures: a run's fig1_... to fig9_..., a benchmark's errors,
+# heatmap and (before one errors figure) error-CASE; a user's own picture is none of these.
+_FIGURE_PREFIXES = ("fig", "error", "heatmap")
 
 
 def _oserror(exc: OSError) -> str:
@@ -78,11 +81,11 @@ def _only_own(folder: Path, kind: str) -> bool:
         name = entry.name
         if entry.is_symlink():
             return False
-        if name == MARKER or name.startswith(".write-test"):
-            continue
+        if name == MARKER or name.startswith(".write-test") or (name.startswith(".") and ".partial-" in name):
+            continue  # the marker, and what an interrupted quadadapt write left behind
         if kind == "figures" or (name == "figures" and kind in ("run", "benchmark")):
             if kind == "figures":
-                if entry.is_file() and (name in known or name.endswith(_FIGURE_SUFFIXES)):
+                if entry.is_file() and (name in known or (name.startswith(_FIGURE_PREFIXES) and name.endswith(_FIGURE_SUFFIXES))):
                     continue
                 return False
             if not entry.is_dir() or not _only_own(entry, "figures"):
@@ -91,7 +94,11 @@ def _only_own(folder: Path, kind: str) -> bool:
         if name == "flights" and kind in ("sweep", "benchmark"):
             if not entry.is_dir():
                 return False
-            for flight in entry.iterdir():
+            try:
+                flights = list(entry.iterdir())
+            except OSError:
+                return False
+            for flight in flights:
                 if flight.is_symlink() or not flight.is_dir() or not _only_own(flight, "run"):
                     return False
             continue
