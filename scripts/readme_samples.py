@@ -1,11 +1,19 @@
-"""Regenerate the sample outputs in README.md from real runs, so that they cannot drift.
+"""Regenerate the sample outputs in README.md and docs/*.md from real runs, so that they cannot drift.
 
-    python scripts/readme_samples.py           # rewrite the blocks in README.md
-    python scripts/readme_samples.py --check   # exit 1 if README.md differs (wall times aside)
+    python scripts/readme_samples.py           # rewrite the sample blocks
+    python scripts/readme_samples.py --check   # exit 1 if a page differs (wall times aside)
+    python scripts/readme_samples.py --scoreboard runs/benchmark-standard/scoreboard.md [--check]
+                                               # the benchmark tables, from a scoreboard
 
 Each sample is a fenced block between ``<!-- sample: NAME -->`` and ``<!-- /sample -->`` in
-README.md; NAME is a key of what :func:`samples` returns. The runs are flown into a temporary
+README.md or a page of docs/; NAME is a key of what :func:`samples` returns, and every key has a
+block somewhere (the same NAME may stand in several pages). The runs are flown into a temporary
 folder (about 40 s on 2 cores).
+
+The benchmark's tables come from ``quadadapt benchmark`` (600 flights, about 6 minutes), too long
+to fly here: a block between ``<!-- scoreboard: PART -->`` and ``<!-- /scoreboard -->`` is copied
+from the ``scoreboard.md`` given with ``--scoreboard`` (PART ``overall``: its *Overall* table;
+``tables``: everything below its heading). Without ``--scoreboard`` those blocks are left alone.
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
+import os
 import re
 import sys
 import tempfile
@@ -21,7 +30,15 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from quadadapt.cli import main as cli  # noqa: E402
+from quadadapt.cli import build_parser, main as cli  # noqa: E402
+
+SAMPLE = re.compile(r"(<!-- sample: ([\w-]+) -->\n```\n)(.*?)(```\n<!-- /sample -->)", re.S)
+SCOREBOARD = re.compile(r"(<!-- scoreboard: ([\w-]+) -->\n)(.*?)(<!-- /scoreboard -->)", re.S)
+
+
+def pages() -> list[Path]:
+    """The files whose blocks are kept: the README and every markdown page of the docs site."""
+    return [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 
 
 def _run(argv: list[str], root: Path) -> str:
@@ -29,7 +46,25 @@ def _run(argv: list[str], root: Path) -> str:
     with contextlib.redirect_stdout(out):
         cli(argv)
     text = out.getvalue().replace(str(root) + "/", "runs/").replace(str(root), "runs")
+    text = text.replace(str(REPO) + "/", "./")  # where the shipped files are: the clone, as a reader's
     return f"$ quadadapt {' '.join(a.replace(str(root) + '/', 'runs/') for a in argv)}\n{text}"
+
+
+def command_summary() -> str:
+    """One usage line per command, from the parser (unwrapped; ``[-h]`` left out)."""
+    parser = build_parser()
+    (action,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    old = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "1000"  # argparse wraps at the terminal's width
+    try:
+        lines = [" ".join(sub.format_usage().removeprefix("usage: ").replace(" [-h]", "").split())
+                 for sub in action.choices.values()]
+    finally:
+        if old is None:
+            del os.environ["COLUMNS"]
+        else:
+            os.environ["COLUMNS"] = old
+    return "\n".join(lines + ["quadadapt --version"]) + "\n"
 
 
 def samples(root: Path) -> dict[str, str]:
@@ -40,6 +75,8 @@ def samples(root: Path) -> dict[str, str]:
     from quadadapt.scenario import load_scenario
 
     run_scenario(load_scenario(find_scenario("identify")).with_variant("fixed-nominal"), base)
+    got["commands"] = command_summary()
+    got["scenarios"] = _run(["scenarios"], root)
     got["view"] = _run(["view", str(run), str(base), "--save", str(root / "comparison.rrd")], root)
     got["video"] = _run(["video", str(run), "--fps", "15", "--speed", "2", "--width", "480", "--height", "360"], root)
     got["export"] = _run(["export", str(run), "--format", "csv"], root)
@@ -49,6 +86,16 @@ def samples(root: Path) -> dict[str, str]:
     got["bench"] = _run(["bench", "identify", "payload-drop", "--duration", "2", "--rounds", "3",
                          "--json", str(root / "bench.json")], root)
     return got
+
+
+def scoreboard_parts(text: str) -> dict[str, str]:
+    """The parts of a ``scoreboard.md`` that pages copy: ``overall`` (the *Overall* table) and
+    ``tables`` (everything below the heading line)."""
+    body = text.split("\n", 1)[1].lstrip("\n") if text.startswith("#") else text
+    match = re.search(r"\*\*Overall[^\n]*\*\*\n\n((?:\|[^\n]*\n)+)", body)
+    if match is None:
+        raise ValueError("no **Overall** table in the scoreboard")
+    return {"overall": match.group(1), "tables": body.rstrip("\n") + "\n"}
 
 
 # Lines whose numbers are timings: a bench table row, a throughput, a wall time.
@@ -61,26 +108,57 @@ def _normal(text: str) -> str:
                      for line in text.splitlines())
 
 
+def rewrite(text: str, got: dict[str, str], board: dict[str, str] | None) -> str:
+    """``text`` with every sample block (and, given ``board``, every scoreboard block) rewritten."""
+    text = SAMPLE.sub(lambda m: m.group(1) + got.get(m.group(2), m.group(3)) + m.group(4), text)
+    if board is not None:
+        def part(m: re.Match) -> str:
+            if m.group(2) not in board:
+                raise ValueError(f"unknown scoreboard part {m.group(2)!r} (known: {', '.join(board)})")
+            return m.group(1) + board[m.group(2)] + m.group(4)
+
+        text = SCOREBOARD.sub(part, text)
+    return text
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--check", action="store_true", help="do not write; exit 1 if README.md is out of date")
+    parser.add_argument("--check", action="store_true", help="do not write; exit 1 if a page is out of date")
+    parser.add_argument("--scoreboard", type=Path, metavar="FILE",
+                        help="a benchmark's scoreboard.md: copy (or with --check, compare) the scoreboard blocks; "
+                             "the sample runs are then not flown")
     args = parser.parse_args()
-    readme = REPO / "README.md"
-    text = readme.read_text()
-    with tempfile.TemporaryDirectory(prefix="quadadapt-samples-") as tmp:
-        got = samples(Path(tmp))
-    pattern = re.compile(r"(<!-- sample: (\w+) -->\n```\n)(.*?)(```\n<!-- /sample -->)", re.S)
-    missing = set(got) - {m.group(2) for m in pattern.finditer(text)}
-    if missing:
-        print(f"README.md has no block for: {', '.join(sorted(missing))}", file=sys.stderr)
-        return 1
-    new = pattern.sub(lambda m: m.group(1) + got.get(m.group(2), m.group(3)) + m.group(4), text)
+    texts = {p: p.read_text(encoding="utf-8") for p in pages()}
+    board = None
+    if args.scoreboard is not None:
+        try:
+            board = scoreboard_parts(args.scoreboard.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            print(f"error: --scoreboard {args.scoreboard}: {exc}", file=sys.stderr)
+            return 2
+        got: dict[str, str] = {}
+    else:
+        with tempfile.TemporaryDirectory(prefix="quadadapt-samples-") as tmp:
+            got = samples(Path(tmp))
+        found = {m.group(2) for t in texts.values() for m in SAMPLE.finditer(t)}
+        if set(got) - found:
+            print(f"no page has a block for: {', '.join(sorted(set(got) - found))}", file=sys.stderr)
+            return 1
+        if found - set(got):
+            print(f"blocks that no sample fills: {', '.join(sorted(found - set(got)))}", file=sys.stderr)
+            return 1
+    stale = []
+    for path, text in texts.items():
+        new = rewrite(text, got, board)
+        if _normal(new) != _normal(text):
+            stale.append(path.relative_to(REPO))
+            if not args.check:
+                path.write_text(new, encoding="utf-8")
+    what = "scoreboard tables" if board is not None else "samples"
     if args.check:
-        stale = _normal(new) != _normal(text)
-        print("README.md samples are out of date" if stale else "README.md samples are up to date")
+        print(f"{what} out of date in: {', '.join(map(str, stale))}" if stale else f"{what} are up to date")
         return 1 if stale else 0
-    readme.write_text(new)
-    print(f"rewrote {len(got)} samples in {readme}")
+    print(f"rewrote the {what} in {len(stale)} file(s)" + (f": {', '.join(map(str, stale))}" if stale else ""))
     return 0
 
 

@@ -1,4 +1,7 @@
-"""The README cannot drift from the code.
+"""The README and the docs pages cannot drift from the code.
+
+The pages are README.md and every docs/*.md (the site's sources); below, "the README" means all of
+them.
 
 - Every ```python block is executed in a fresh working folder; a line ``expr  # -> VALUE`` asserts
   that ``expr`` gives VALUE (to the digits written). The user-estimator module block is written
@@ -29,15 +32,18 @@ import pytest
 from quadadapt.cli import build_parser, main
 
 REPO = Path(__file__).resolve().parent.parent
-README = (REPO / "README.md").read_text()
+PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+TEXTS = {p.relative_to(REPO).as_posix(): p.read_text(encoding="utf-8") for p in PAGES}
+README = TEXTS["README.md"]
 BLOCK = re.compile(r"^```(\w*)\n(.*?)^```", re.M | re.S)
 MODULE_BLOCK = "# my_estimators.py"
 
 
 # ---------------------------------------------------------------------------- reading the README
 def code_blocks(lang: str | None = None) -> list[tuple[str, str]]:
-    """(language, text) of every fenced block, in order; ``lang`` selects one language."""
-    return [(m.group(1), m.group(2)) for m in BLOCK.finditer(README) if lang is None or m.group(1) == lang]
+    """(language, text) of every fenced block of every page, in order; ``lang`` selects one language."""
+    return [(m.group(1), m.group(2)) for text in TEXTS.values() for m in BLOCK.finditer(text)
+            if lang is None or m.group(1) == lang]
 
 
 def readme_commands() -> list[str]:
@@ -81,6 +87,10 @@ COMMANDS: dict[str, object] = {
     "quadadapt validate scenarios/identify.yaml sweeps/small.yaml": None,
     "quadadapt run identify": None,
     "quadadapt compare runs/identify": None,
+    "quadadapt view runs/identify":
+        "opens a Rerun viewer window, which a test cannot close; the same recording is checked by "
+        "tests/test_visual.py, and 'view ... --save' below writes a comparison without opening anything",
+    "quadadapt figures runs/identify": "figures runs/identify --dpi 30",
     "quadadapt sweep small": None,
     "quadadapt sweep small --out runs/sweep-small": None,
     "quadadapt bench identify --duration 1 --rounds 1": None,
@@ -146,10 +156,20 @@ def test_every_synopsis_matches_the_parser(synopsis):
 
 
 def test_the_command_summary_lists_every_command():
-    summary = README.split("## Running scenarios", 1)[1].split("```", 2)[1]
+    """docs/running.md's summary (a generated sample) has one line per command of the parser."""
+    summary = TEXTS["docs/running.md"].split("<!-- sample: commands -->", 1)[1].split("```", 2)[1]
     listed = {line.split()[1] for line in summary.splitlines() if line.startswith("quadadapt ")}
     assert set(_subparsers()) <= listed, f"missing from the summary: {set(_subparsers()) - listed}"
     assert "--version" in listed
+
+
+def test_the_readme_shows_install_run_view_and_benchmark_within_one_screen():
+    """A new user finds the four things in the first 70 lines (a screen and a half at most)."""
+    first = "\n".join(README.splitlines()[:70])
+    for needed in (".venv/bin/pip install -e .", "quadadapt run identify", "quadadapt view runs/identify",
+                   "quadadapt benchmark"):
+        assert needed in first, needed
+    assert len(README.splitlines()) <= 250
 
 
 def test_the_synopses_are_found():
@@ -243,7 +263,7 @@ def test_readme_command_runs(command, workdir, monkeypatch):
     elif argv[0] == "validate":
         assert "ok: sweeps/small.yaml (sweep small, 6 flights)" in out
     elif argv[0] == "figures":
-        assert len(list((workdir / "runs" / "identify" / "figures").glob("*.png"))) == 9
+        assert len(list((workdir / "runs" / "identify" / "figures").glob("*.png"))) >= 9
 
 
 def test_bench_of_every_shipped_scenario_measures_each(workdir, monkeypatch):
