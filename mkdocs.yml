@@ -16,6 +16,8 @@ theme:
     - content.code.copy
   palette:
     primary: indigo
+extra_css:
+  - stylesheets/extra.css
 hooks:
   - docs/hooks.py
 plugins:

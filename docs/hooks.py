@@ -58,6 +58,8 @@ def _strip_null(node: dict) -> tuple[dict, bool]:
 
 
 def _bounds(node: dict) -> str:
+    if "minimum" in node and "maximum" in node and node["minimum"] == -node["maximum"] != 0:
+        return "within ±" + _num(node["maximum"])
     low = ("> " + _num(node["exclusiveMinimum"])) if "exclusiveMinimum" in node else \
         ("≥ " + _num(node["minimum"])) if "minimum" in node else ""
     high = ("< " + _num(node["exclusiveMaximum"])) if "exclusiveMaximum" in node else \
@@ -327,5 +329,19 @@ def expand(markdown: str) -> str:
     return MARKER.sub(one, markdown)
 
 
+# The docstrings are written for Sphinx-style readers (``:class:`~quadadapt.config.Scenario```);
+# mkdocstrings renders the role's text as code and leaves the role name in front of it.
+_ROLE = re.compile(r":(?:meth|class|attr|func|mod|data|exc|obj):(<code>)~?")
+
+
+def plain_roles(html: str) -> str:
+    """The rendered API page without the Sphinx role names (``:meth:`` before a code span)."""
+    return _ROLE.sub(r"\1", html)
+
+
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:  # MkDocs hook
     return expand(markdown)
+
+
+def on_page_content(html: str, page: Any, config: Any, files: Any) -> str:  # MkDocs hook
+    return plain_roles(html)

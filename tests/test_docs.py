@@ -74,6 +74,9 @@ def test_the_built_api_page_documents_every_public_name(site):
     html = _page(site, "api")
     for name in quadadapt.__all__:
         assert re.search(rf'id="[\w.]*\b{name}"', html), name
+    assert "Base class of an online inertia estimator" in html  # a docstring, rendered
+    assert not re.search(r":(meth|class|attr|func|mod):<code>", html)  # Sphinx roles read as plain code
+    assert hooks.plain_roles(":class:<code>~quadadapt.X</code>") == "<code>quadadapt.X</code>"
 
 
 def test_the_built_scenarios_page_has_the_field_reference(site):
