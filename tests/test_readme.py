@@ -164,8 +164,8 @@ def test_the_command_summary_lists_every_command():
 
 
 def test_the_readme_shows_install_run_view_and_benchmark_within_one_screen():
-    """A new user finds the four things in the first 70 lines (a screen and a half at most)."""
-    first = "\n".join(README.splitlines()[:70])
+    """A new user finds the four things in the README's first 50 lines (one screen)."""
+    first = "\n".join(README.splitlines()[:50])
     for needed in (".venv/bin/pip install -e .", "quadadapt run identify", "quadadapt view runs/identify",
                    "quadadapt benchmark"):
         assert needed in first, needed
