@@ -243,3 +243,22 @@ def test_the_readme_overall_table_is_the_benchmark_pages():
     readme = block((REPO / "README.md").read_text(encoding="utf-8"), "overall")
     tables = block((REPO / "docs" / "benchmark.md").read_text(encoding="utf-8"), "tables")
     assert readme.strip() and readme in tables and "| drem |" in readme
+
+
+def test_sample_blocks_are_rewritten_and_a_stale_one_is_seen():
+    page = "a\n<!-- sample: export -->\n```\n$ quadadapt export\n3000 rows\n```\n<!-- /sample -->\n"
+    new = samples.rewrite(page, {"export": "$ quadadapt export\n3001 rows\n"}, None)
+    assert "3001 rows" in new and "3000 rows" not in new
+    assert samples._normal(new) != samples._normal(page)  # --check exits 1 on this page
+    timed = page.replace("3000 rows", "6 flights in 0.2 s wall")
+    assert samples._normal(samples.rewrite(timed, {"export": "$ quadadapt export\n6 flights in 0.9 s wall\n"}, None)) \
+        == samples._normal(timed)  # a wall time alone is not a difference
+
+
+def test_every_sample_block_names_a_sample_the_generator_makes():
+    """The generator's names (read from its source, without flying) and the pages' blocks agree."""
+    import inspect
+
+    made = set(re.findall(r'got\["([\w-]+)"\]', inspect.getsource(samples.samples))) | {"run"}
+    found = {m.group(2) for p in samples.pages() for m in samples.SAMPLE.finditer(p.read_text(encoding="utf-8"))}
+    assert found == made, (found ^ made)
