@@ -76,6 +76,9 @@ def samples(root: Path) -> dict[str, str]:
 
     run_scenario(load_scenario(find_scenario("identify")).with_variant("fixed-nominal"), base)
     got["commands"] = command_summary()
+    flown = _run(["run", "identify", "--out", str(root / "baselines" / "identify"), "--baselines"], root).splitlines()
+    got["baselines"] = "\n".join(["$ quadadapt run identify --baselines", "..."]
+                                 + flown[flown.index("tracking by controller variant"):]) + "\n"
     got["scenarios"] = _run(["scenarios"], root)
     got["view"] = _run(["view", str(run), str(base), "--save", str(root / "comparison.rrd")], root)
     got["video"] = _run(["video", str(run), "--fps", "15", "--speed", "2", "--width", "480", "--height", "360"], root)

@@ -86,6 +86,7 @@ COMMANDS: dict[str, object] = {
     "quadadapt scenarios": None,
     "quadadapt validate scenarios/identify.yaml sweeps/small.yaml": None,
     "quadadapt run identify": None,
+    "quadadapt run identify --baselines": None,
     "quadadapt compare runs/identify": None,
     "quadadapt view runs/identify":
         "opens a Rerun viewer window, which a test cannot close; the same recording is checked by "
@@ -260,6 +261,8 @@ def test_readme_command_runs(command, workdir, monkeypatch):
             assert report["sweep"]["flights"] == 4
     elif argv[0] == "schema":
         assert json.loads((workdir / argv[-1]).read_text() if ">" in argv else out)["$schema"]
+    elif argv[0] == "run" and "--baselines" in argv:
+        assert "tracking by controller variant" in out and (workdir / "runs" / "identify-fixed-true" / "summary.json").is_file()
     elif argv[0] == "validate":
         assert "ok: sweeps/small.yaml (sweep small, 6 flights)" in out
     elif argv[0] == "figures":
