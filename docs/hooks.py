@@ -11,6 +11,9 @@ A page asks for a generated part with a marker line of its own:
   at the module where it is defined (the package resolves most names lazily, which a static
   reader of the source cannot follow).
 
+A note between ``<!-- unbuilt -->`` and ``<!-- /unbuilt -->`` lines is for readers of the
+markdown source and is left out of the site.
+
 The functions are plain (no MkDocs object is needed), so ``tests/test_docs.py`` checks what they
 produce against the schema and the parser directly.
 """
@@ -30,6 +33,9 @@ if str(REPO) not in sys.path:  # the hook runs in mkdocs' process, from any work
     sys.path.insert(0, str(REPO))
 
 MARKER = re.compile(r"^<!-- generated: ([a-z-]+) -->$", re.M)
+# A note for whoever reads a page's markdown source (on GitHub, say), where nothing is generated:
+# the built site leaves it out.
+UNBUILT = re.compile(r"^<!-- unbuilt -->\n.*?^<!-- /unbuilt -->\n", re.M | re.S)
 
 
 # ---------------------------------------------------------------------------- the schema
@@ -326,7 +332,7 @@ def expand(markdown: str) -> str:
             raise ValueError(f"unknown generated part {name!r} (known: {', '.join(GENERATORS)})")
         return GENERATORS[name]()
 
-    return MARKER.sub(one, markdown)
+    return MARKER.sub(one, UNBUILT.sub("", markdown))
 
 
 # The docstrings are written for Sphinx-style readers (``:class:`~quadadapt.config.Scenario```);

@@ -179,6 +179,10 @@ def test_the_api_reference_names_each_public_name_where_it_is_defined():
         assert getattr(importlib.import_module(module), name) is getattr(quadadapt, name), target
 
 
+def test_a_note_for_the_unbuilt_source_is_left_out_of_the_site():
+    assert hooks.expand("a\n<!-- unbuilt -->\n(read --help)\n<!-- /unbuilt -->\nb\n") == "a\nb\n"
+
+
 def test_an_unknown_generated_marker_fails_loudly():
     assert hooks.expand("a\n<!-- generated: cli -->\nb").startswith("a\n| command |")
     with pytest.raises(ValueError, match="unknown generated part 'clii'"):
