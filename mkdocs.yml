@@ -33,6 +33,7 @@ plugins:
             show_root_heading: true
             show_root_full_path: false
             members_order: source
+            merge_init_into_class: true
             show_signature_annotations: true
             filters: ["!^_"]
 markdown_extensions:
