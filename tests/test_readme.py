@@ -88,6 +88,9 @@ COMMANDS: dict[str, object] = {
     "quadadapt run identify": None,
     "quadadapt run identify --baselines": None,
     "quadadapt compare runs/identify": None,
+    "quadadapt run payload-drop --out runs/pd": None,
+    "quadadapt figures runs/pd": "figures runs/pd --dpi 30",
+    "quadadapt compare runs/pd --format markdown": None,
     "quadadapt view runs/identify":
         "opens a Rerun viewer window, which a test cannot close; the same recording is checked by "
         "tests/test_visual.py, and 'view ... --save' below writes a comparison without opening anything",
@@ -191,8 +194,8 @@ def _cli(argv: list[str]) -> tuple[int, str, str]:
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
     """A user's working folder: the repository's scenarios, sweeps and suites beside it, the run
-    folders the README's commands read (identify and its fixed-nominal baseline), and the
-    README's user-estimator module."""
+    folders the README's commands read (identify and its fixed-nominal baseline, payload-drop as
+    runs/pd), and the README's user-estimator module."""
     root = tmp_path_factory.mktemp("readme")
     for name in ("scenarios", "sweeps", "benchmarks"):
         shutil.copytree(REPO / name, root / name)
@@ -202,6 +205,7 @@ def workdir(tmp_path_factory):
     identify = load_scenario("identify")
     run_scenario(identify, root / "runs" / "identify")
     run_scenario(identify.with_variant("fixed-nominal"), root / "runs" / "identify-fixed-nominal")
+    run_scenario(load_scenario("payload-drop"), root / "runs" / "pd")  # a plant that changes: events
     return root
 
 
@@ -261,12 +265,14 @@ def test_readme_command_runs(command, workdir, monkeypatch):
             assert report["sweep"]["flights"] == 4
     elif argv[0] == "schema":
         assert json.loads((workdir / argv[-1]).read_text() if ">" in argv else out)["$schema"]
+    elif argv[0] == "compare" and "--format" in argv and argv[argv.index("--format") + 1] == "markdown":
+        assert "| axis | true | initial |" in out and re.search(r"^\| Ix \| 0\.0", out, re.M)  # a markdown table
     elif argv[0] == "run" and "--baselines" in argv:
         assert "tracking by controller variant" in out and (workdir / "runs" / "identify-fixed-true" / "summary.json").is_file()
     elif argv[0] == "validate":
         assert "ok: sweeps/small.yaml (sweep small, 6 flights)" in out
     elif argv[0] == "figures":
-        assert len(list((workdir / "runs" / "identify" / "figures").glob("*.png"))) >= 9
+        assert len(list((workdir / argv[1] / "figures").glob("*.png"))) >= 9
 
 
 def test_bench_of_every_shipped_scenario_measures_each(workdir, monkeypatch):
