@@ -10,6 +10,10 @@ README.md or a page of docs/; NAME is a key of what :func:`samples` returns, and
 block somewhere (the same NAME may stand in several pages). The runs are flown into a temporary
 folder (about 40 s on 2 cores).
 
+The estimator zoo's closed-loop table (docs/estimation.md) comes from the eight ``zoo-*`` scenarios
+(30 s each, about 4 minutes): ``--zoo`` flies them and rewrites (or with ``--check`` compares) the
+block between ``<!-- table: zoo -->`` and ``<!-- /table -->``; without it the block is left alone.
+
 The benchmark's tables come from ``quadadapt benchmark`` (600 flights, about 6 minutes), too long
 to fly here: a block between ``<!-- scoreboard: PART -->`` and ``<!-- /scoreboard -->`` is copied
 from the ``scoreboard.md`` given with ``--scoreboard`` (PART ``overall``: its *Overall* table;
@@ -33,6 +37,7 @@ sys.path.insert(0, str(REPO))
 from quadadapt.cli import build_parser, main as cli  # noqa: E402
 
 SAMPLE = re.compile(r"(<!-- sample: ([\w-]+) -->\n```\n)(.*?)(```\n<!-- /sample -->)", re.S)
+TABLE = re.compile(r"(<!-- table: ([\w-]+) -->\n)(.*?)(<!-- /table -->)", re.S)
 SCOREBOARD = re.compile(r"(<!-- scoreboard: ([\w-]+) -->\n)(.*?)(<!-- /scoreboard -->)", re.S)
 
 
@@ -101,6 +106,33 @@ def scoreboard_parts(text: str) -> dict[str, str]:
     return {"overall": match.group(1), "tables": body.rstrip("\n") + "\n"}
 
 
+# The zoo scenarios in the table's order, with what the row's label adds to the name.
+ZOO_ROWS = [("zoo-identify", ""), ("zoo-figure8", ""), ("zoo-lissajous", ""), ("zoo-helix", ""),
+            ("zoo-circle-yaw", ""), ("zoo-com-offset", " (1 cm; `bias: true`)"),
+            ("zoo-products", " (5 % of Ix; `products: true`)"), ("zoo-lag40", " (40 ms lag)")]
+ZOO_COLUMNS = ["rls", "iv", "drem", "composite"]
+
+
+def zoo_table() -> str:
+    """The closed-loop zoo table: per scenario the worst |error| over the three axes after the
+    flight, in %, of the offline fit, the control-role estimator and each shadow type."""
+    from quadadapt import build_summary, fly, load_scenario
+
+    def worst(errors) -> str:
+        return f"{max(abs(e) for e in errors):.2f}"
+
+    lines = ["| scenario | offline fit | control role | " + " | ".join(ZOO_COLUMNS) + " |",
+             "|---|---|---|" + "---|" * len(ZOO_COLUMNS)]
+    for name, label in ZOO_ROWS:
+        summary = build_summary(fly(load_scenario(name)))
+        estimators = summary["estimators"]
+        (control,) = [k for k, v in estimators.items() if v["role"] == "control"]
+        cells = [worst(summary["offline_inertia_error_pct"]), f"{control}: {worst(estimators[control]['error_pct'])}"]
+        cells += [worst(estimators[c]["error_pct"]) for c in ZOO_COLUMNS]
+        lines.append(f"| {name}{label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 # Lines whose numbers are timings: a bench table row, a throughput, a wall time.
 _TIMED = re.compile(r"wall|sim-steps/s|^\S+\s+(python|compiled)\s+\d")
 
@@ -111,9 +143,12 @@ def _normal(text: str) -> str:
                      for line in text.splitlines())
 
 
-def rewrite(text: str, got: dict[str, str], board: dict[str, str] | None) -> str:
-    """``text`` with every sample block (and, given ``board``, every scoreboard block) rewritten."""
+def rewrite(text: str, got: dict[str, str], board: dict[str, str] | None, tables: dict[str, str] | None = None) -> str:
+    """``text`` with every sample block (given ``board``, every scoreboard block; given ``tables``,
+    every table block) rewritten."""
     text = SAMPLE.sub(lambda m: m.group(1) + got.get(m.group(2), m.group(3)) + m.group(4), text)
+    if tables is not None:
+        text = TABLE.sub(lambda m: m.group(1) + tables.get(m.group(2), m.group(3)) + m.group(4), text)
     if board is not None:
         def part(m: re.Match) -> str:
             if m.group(2) not in board:
@@ -130,10 +165,16 @@ def main() -> int:
     parser.add_argument("--scoreboard", type=Path, metavar="FILE",
                         help="a benchmark's scoreboard.md: copy (or with --check, compare) the scoreboard blocks; "
                              "the sample runs are then not flown")
+    parser.add_argument("--zoo", action="store_true",
+                        help="fly the eight zoo-* scenarios (about 4 minutes) and rewrite (or check) the zoo table; "
+                             "the sample runs are then not flown")
     args = parser.parse_args()
     texts = {p: p.read_text(encoding="utf-8") for p in pages()}
-    board = None
-    if args.scoreboard is not None:
+    board = tables = None
+    if args.zoo:
+        tables = {"zoo": zoo_table()}
+        got = {}
+    elif args.scoreboard is not None:
         try:
             board = scoreboard_parts(args.scoreboard.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
@@ -152,14 +193,14 @@ def main() -> int:
             return 1
     stale = []
     for path, text in texts.items():
-        new = rewrite(text, got, board)
+        new = rewrite(text, got, board, tables)
         if _normal(new) != _normal(text):
             stale.append(path.relative_to(REPO))
             if not args.check:
                 path.write_text(new, encoding="utf-8")
-    what = "scoreboard tables" if board is not None else "samples"
+    what = "zoo table" if tables is not None else "scoreboard tables" if board is not None else "samples"
     if args.check:
-        print(f"{what} out of date in: {', '.join(map(str, stale))}" if stale else f"{what} are up to date")
+        print(f"{what}: out of date in {', '.join(map(str, stale))}" if stale else f"{what}: up to date")
         return 1 if stale else 0
     print(f"rewrote the {what} in {len(stale)} file(s)" + (f": {', '.join(map(str, stale))}" if stale else ""))
     return 0

@@ -266,3 +266,15 @@ def test_every_sample_block_names_a_sample_the_generator_makes():
     made = set(re.findall(r'got\["([\w-]+)"\]', inspect.getsource(samples.samples))) | {"run"}
     found = {m.group(2) for p in samples.pages() for m in samples.SAMPLE.finditer(p.read_text(encoding="utf-8"))}
     assert found == made, (found ^ made)
+
+
+def test_the_zoo_table_block_is_rewritten_only_with_its_table():
+    page = "a\n<!-- table: zoo -->\n| old |\n<!-- /table -->\nb\n"
+    assert samples.rewrite(page, {}, None, None) == page
+    assert samples.rewrite(page, {}, None, {"zoo": "| new |\n"}) == "a\n<!-- table: zoo -->\n| new |\n<!-- /table -->\nb\n"
+    text = (REPO / "docs" / "estimation.md").read_text(encoding="utf-8")
+    (block,) = re.findall(r"<!-- table: zoo -->\n(.*?)<!-- /table -->", text, re.S)
+    rows = [line.split(" | ")[0].lstrip("| ") for line in block.splitlines()[2:]]
+    assert rows == [name + label for name, label in samples.ZOO_ROWS]
+    assert {n for n, _ in samples.ZOO_ROWS} == \
+        {p.stem for p in (REPO / "scenarios").glob("zoo-*.yaml")}  # every zoo scenario has its row
