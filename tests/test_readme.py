@@ -1,4 +1,7 @@
-"""The README cannot drift from the code.
+"""The README and the docs pages cannot drift from the code.
+
+The pages are README.md and every docs/*.md (the site's sources); below, "the README" means all of
+them.
 
 - Every ```python block is executed in a fresh working folder; a line ``expr  # -> VALUE`` asserts
   that ``expr`` gives VALUE (to the digits written). The user-estimator module block is written
@@ -29,15 +32,18 @@ import pytest
 from quadadapt.cli import build_parser, main
 
 REPO = Path(__file__).resolve().parent.parent
-README = (REPO / "README.md").read_text()
+PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+TEXTS = {p.relative_to(REPO).as_posix(): p.read_text(encoding="utf-8") for p in PAGES}
+README = TEXTS["README.md"]
 BLOCK = re.compile(r"^```(\w*)\n(.*?)^```", re.M | re.S)
 MODULE_BLOCK = "# my_estimators.py"
 
 
 # ---------------------------------------------------------------------------- reading the README
 def code_blocks(lang: str | None = None) -> list[tuple[str, str]]:
-    """(language, text) of every fenced block, in order; ``lang`` selects one language."""
-    return [(m.group(1), m.group(2)) for m in BLOCK.finditer(README) if lang is None or m.group(1) == lang]
+    """(language, text) of every fenced block of every page, in order; ``lang`` selects one language."""
+    return [(m.group(1), m.group(2)) for text in TEXTS.values() for m in BLOCK.finditer(text)
+            if lang is None or m.group(1) == lang]
 
 
 def readme_commands() -> list[str]:
@@ -80,7 +86,15 @@ COMMANDS: dict[str, object] = {
     "quadadapt scenarios": None,
     "quadadapt validate scenarios/identify.yaml sweeps/small.yaml": None,
     "quadadapt run identify": None,
+    "quadadapt run identify --baselines": None,
     "quadadapt compare runs/identify": None,
+    "quadadapt run payload-drop --out runs/pd": None,
+    "quadadapt figures runs/pd": "figures runs/pd --dpi 30",
+    "quadadapt compare runs/pd --format markdown": None,
+    "quadadapt view runs/identify":
+        "opens a Rerun viewer window, which a test cannot close; the same recording is checked by "
+        "tests/test_visual.py, and 'view ... --save' below writes a comparison without opening anything",
+    "quadadapt figures runs/identify": "figures runs/identify --dpi 30",
     "quadadapt sweep small": None,
     "quadadapt sweep small --out runs/sweep-small": None,
     "quadadapt bench identify --duration 1 --rounds 1": None,
@@ -146,10 +160,20 @@ def test_every_synopsis_matches_the_parser(synopsis):
 
 
 def test_the_command_summary_lists_every_command():
-    summary = README.split("## Running scenarios", 1)[1].split("```", 2)[1]
+    """docs/running.md's summary (a generated sample) has one line per command of the parser."""
+    summary = TEXTS["docs/running.md"].split("<!-- sample: commands -->", 1)[1].split("```", 2)[1]
     listed = {line.split()[1] for line in summary.splitlines() if line.startswith("quadadapt ")}
     assert set(_subparsers()) <= listed, f"missing from the summary: {set(_subparsers()) - listed}"
     assert "--version" in listed
+
+
+def test_the_readme_shows_install_run_view_and_benchmark_within_one_screen():
+    """A new user finds the four things in the README's first 50 lines (one screen)."""
+    first = "\n".join(README.splitlines()[:50])
+    for needed in (".venv/bin/pip install -e .", "quadadapt run identify", "quadadapt view runs/identify",
+                   "quadadapt benchmark"):
+        assert needed in first, needed
+    assert len(README.splitlines()) <= 250
 
 
 def test_the_synopses_are_found():
@@ -170,8 +194,8 @@ def _cli(argv: list[str]) -> tuple[int, str, str]:
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
     """A user's working folder: the repository's scenarios, sweeps and suites beside it, the run
-    folders the README's commands read (identify and its fixed-nominal baseline), and the
-    README's user-estimator module."""
+    folders the README's commands read (identify and its fixed-nominal baseline, payload-drop as
+    runs/pd), and the README's user-estimator module."""
     root = tmp_path_factory.mktemp("readme")
     for name in ("scenarios", "sweeps", "benchmarks"):
         shutil.copytree(REPO / name, root / name)
@@ -181,6 +205,7 @@ def workdir(tmp_path_factory):
     identify = load_scenario("identify")
     run_scenario(identify, root / "runs" / "identify")
     run_scenario(identify.with_variant("fixed-nominal"), root / "runs" / "identify-fixed-nominal")
+    run_scenario(load_scenario("payload-drop"), root / "runs" / "pd")  # a plant that changes: events
     return root
 
 
@@ -240,10 +265,14 @@ def test_readme_command_runs(command, workdir, monkeypatch):
             assert report["sweep"]["flights"] == 4
     elif argv[0] == "schema":
         assert json.loads((workdir / argv[-1]).read_text() if ">" in argv else out)["$schema"]
+    elif argv[0] == "compare" and "--format" in argv and argv[argv.index("--format") + 1] == "markdown":
+        assert "| axis | true | initial |" in out and re.search(r"^\| Ix \| 0\.0", out, re.M)  # a markdown table
+    elif argv[0] == "run" and "--baselines" in argv:
+        assert "tracking by controller variant" in out and (workdir / "runs" / "identify-fixed-true" / "summary.json").is_file()
     elif argv[0] == "validate":
         assert "ok: sweeps/small.yaml (sweep small, 6 flights)" in out
     elif argv[0] == "figures":
-        assert len(list((workdir / "runs" / "identify" / "figures").glob("*.png"))) == 9
+        assert len(list((workdir / argv[1] / "figures").glob("*.png"))) >= 9
 
 
 def test_bench_of_every_shipped_scenario_measures_each(workdir, monkeypatch):
