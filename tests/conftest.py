@@ -42,3 +42,12 @@ def _no_mujoco_log_file():
     mujoco.set_mju_user_warning(lambda message: None)
     yield
     mujoco.set_mju_user_warning(previous)
+
+
+# Property-based tests explore new examples on a developer's machine; in CI (CI=true) they draw
+# the same examples every run, so a submission's verdict does not depend on the draw.
+from hypothesis import settings as _hypothesis_settings  # noqa: E402
+
+_hypothesis_settings.register_profile("ci", derandomize=True)
+if __import__("os").environ.get("CI") == "true":
+    _hypothesis_settings.load_profile("ci")

@@ -415,7 +415,8 @@ def test_misbehaving_estimators_never_give_a_traceback_or_an_ok_nan(tmp_path_fac
     entry = s["estimators"]["mine"]
     if s["status"] == "ok":  # only when nothing the testbed reads went wrong
         never_read = not control and method in ("w1", "adapting")  # a shadow's Ŵ1 and adapting are not used
-        assert never_read or (method == "ci95_kg_m2" and how in ("nan", "inf")), s  # a NaN interval is allowed
+        # A NaN interval is allowed, and None is the interface's "no interval".
+        assert never_read or (method == "ci95_kg_m2" and how in ("nan", "inf", "none")), s
         assert all(v is not None for v in s["inertia_final_estimate_kg_m2"])
         assert "failed" not in entry
         return
