@@ -71,11 +71,8 @@ def _only_own(folder: Path, kind: str) -> bool:
     to the files), and nothing else. A marker alone is not enough: a user's file put into a
     folder quadadapt wrote is still the user's."""
     known = KNOWN_ENTRIES[kind]
-    if folder_kind(folder) not in (None, kind):
-        return False
-    try:
-        entries = list(folder.iterdir())
-    except OSError:
+    entries = _listing(folder)
+    if entries is None or folder_kind(folder) not in (None, kind):
         return False
     for entry in entries:
         name = entry.name
@@ -83,24 +80,18 @@ def _only_own(folder: Path, kind: str) -> bool:
             return False
         if name == MARKER or name.startswith(".write-test") or (name.startswith(".") and ".partial-" in name):
             continue  # the marker, and what an interrupted quadadapt write left behind
-        if kind == "figures" or (name == "figures" and kind in ("run", "benchmark")):
-            if kind == "figures":
-                if entry.is_file() and (name in known or (name.startswith(_FIGURE_PREFIXES) and name.endswith(_FIGURE_SUFFIXES))):
-                    continue
+        if kind == "figures":
+            if not (entry.is_file() and (name in known or (name.startswith(_FIGURE_PREFIXES) and name.endswith(_FIGURE_SUFFIXES)))):
                 return False
-            if not entry.is_dir() or not _only_own(entry, "figures"):
+            continue
+        if name == "figures" and kind in ("run", "benchmark"):
+            if not (entry.is_dir() and _only_own(entry, "figures")):
                 return False
             continue
         if name == "flights" and kind in ("sweep", "benchmark"):
-            if not entry.is_dir():
+            flights = _listing(entry) if entry.is_dir() else None
+            if flights is None or not all(f.is_dir() and not f.is_symlink() and _only_own(f, "run") for f in flights):
                 return False
-            try:
-                flights = list(entry.iterdir())
-            except OSError:
-                return False
-            for flight in flights:
-                if flight.is_symlink() or not flight.is_dir() or not _only_own(flight, "run"):
-                    return False
             continue
         if name not in known or entry.is_dir() != (name in _FOLDER_ENTRIES):
             return False
@@ -108,6 +99,14 @@ def _only_own(folder: Path, kind: str) -> bool:
 
 
 _FOLDER_ENTRIES = frozenset({"figures", "flights"})
+
+
+def _listing(folder: Path) -> list[Path] | None:
+    """``folder``'s entries, or None where it cannot be read."""
+    try:
+        return list(folder.iterdir())
+    except OSError:
+        return None
 
 
 def _contains_cwd(folder: Path) -> bool:
