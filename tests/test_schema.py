@@ -763,3 +763,19 @@ def test_every_numeric_field_at_extreme_values_is_valid_or_one_line():
                     if path[0] in ("vehicle", "rotors", "simulation"):  # what MuJoCo compiles
                         build_vehicle(s)
     assert tried > 1000 and valid > 100
+
+
+def test_the_editor_schema_accepts_a_default_section_as_the_parser_does():
+    """``sensors: {}`` means the default member (identity) to the parser; the JSON Schema must
+    say the same (every member's type has a default, so the schema's oneOf matched two and
+    refused it: found by the long fuzz)."""
+    import copy
+
+    from quadadapt.config import scenario_json_schema
+
+    schema = scenario_json_schema()
+    for sensors in ({}, {"type": "identity"}, {"type": "realistic"}, None):
+        doc = copy.deepcopy(SHIPPED_RAW[0])
+        doc["sensors"] = sensors
+        parse_scenario(doc, source="t")
+        assert check_json_schema(doc, schema, schema) == [], sensors

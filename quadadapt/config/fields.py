@@ -328,10 +328,27 @@ def _tag_of(member: type) -> str:
     return typing.get_args(member.__pydantic_fields__["type"].annotation)[0]
 
 
+# Records whose ``type:`` the JSON Schema must require: the members other than a union's
+# default. Every member's ``type`` has a default, so without this a mapping with no ``type``
+# (the default member, as the parser reads it) would match several members of the schema's oneOf.
+_TYPE_REQUIRED: set[str] = set()
+
+
+def require_tags(schema: dict[str, Any]) -> dict[str, Any]:
+    """``schema`` (a generated JSON Schema, changed in place and returned) with ``type`` required
+    in the non-default members of tagged unions that have a default (see :func:`TaggedUnion`)."""
+    for name, definition in schema.get("$defs", {}).items():
+        if name in _TYPE_REQUIRED and "type" not in definition.get("required", []):
+            definition["required"] = ["type", *definition.get("required", [])]
+    return schema
+
+
 def TaggedUnion(members: tuple[type, ...], *, default: str | None = None) -> Any:
     """A choice of record by its ``type:`` key (pydantic's discriminated union). Adding a member is
     one record class with ``type: Literal["name"]`` and its name in the ``members`` tuple."""
     tags = [_tag_of(m) for m in members]
+    if default is not None:
+        _TYPE_REQUIRED.update(m.__name__ for m, tag in zip(members, tags) if tag != default)
 
     def before(value: Any) -> Any:
         if value is None and default is not None:

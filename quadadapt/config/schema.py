@@ -24,7 +24,7 @@ from quadadapt.estimators.paper import LAWS
 from quadadapt.errors import ParameterError, ScenarioError
 from quadadapt.control.reference import Trajectory, YawProfile
 from quadadapt.plant.vehicle import INTEGRATORS, Perturbation, RotorParams, VehicleParams, check_inertia_tensor
-from quadadapt.config.fields import (Bool, Choice, Int, Num, SafeName, Section, Str, TaggedUnion, Vec3, check_mapping_keys,
+from quadadapt.config.fields import (Bool, Choice, Int, Num, SafeName, Section, Str, TaggedUnion, Vec3, check_mapping_keys, require_tags,
                      check_used_by_values, fail, record, render, short)
 from quadadapt.config.loading import read_yaml
 from quadadapt.config import realism  # realism sections (issue 11): sensors, actuation, wind, events
@@ -871,7 +871,7 @@ def dump_scenario(scenario: Scenario) -> str:
 
 def scenario_json_schema() -> dict[str, Any]:
     """The JSON Schema (draft 2020-12) of a scenario file, for editors and other tools."""
-    schema = _SCENARIO.json_schema(mode="validation")
+    schema = require_tags(_SCENARIO.json_schema(mode="validation"))
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": "https://quadadapt/scenario.schema.json",
             "title": "quadadapt scenario", **{k: v for k, v in schema.items() if k != "title"}}
 

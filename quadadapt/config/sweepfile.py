@@ -22,7 +22,7 @@ import numpy as np
 from pydantic import BeforeValidator, TypeAdapter, ValidationError, WithJsonSchema
 
 from quadadapt.errors import ScenarioError
-from quadadapt.config.fields import MAX_KEY, SafeName, _key_text, Str, fail, record, render, short
+from quadadapt.config.fields import MAX_KEY, SafeName, _key_text, Str, fail, record, render, require_tags, short
 from quadadapt.config.loading import read_yaml
 from quadadapt.config import realism
 from quadadapt.config.schema import MAX_LOG_BYTES, Scenario, _Record, parse_scenario, to_plain
@@ -495,6 +495,6 @@ def is_sweep_file(path: str | Path) -> bool:
 
 
 def sweep_json_schema() -> dict[str, Any]:
-    schema = _SWEEP.json_schema(mode="validation")
+    schema = require_tags(_SWEEP.json_schema(mode="validation"))
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": "https://quadadapt/sweep.schema.json",
             "title": "quadadapt sweep", **{k: v for k, v in schema.items() if k != "title"}}
