@@ -316,11 +316,11 @@ def expand(suite: SuiteFile, path: Path, *, quick: bool = False, estimators: lis
 def chunks(suite: Suite) -> list[list[int]]:
     """Flight indices grouped by what one batch must share (in order of first appearance), cut
     into chunks of ``chunk_size``: the same chunks wherever they are flown."""
-    from quadadapt.sim.batch import _shared_part
+    from quadadapt.config.batching import shared_part
 
     groups: dict[str, list[int]] = {}
     for i, f in enumerate(suite.flights):
-        key = json.dumps(_shared_part(to_plain(parse_scenario(f["raw"], source=f["name"]))), sort_keys=True, default=str)
+        key = json.dumps(shared_part(to_plain(parse_scenario(f["raw"], source=f["name"]))), sort_keys=True, default=str)
         groups.setdefault(key, []).append(i)
     size = suite.file.chunk_size
     return [ids[j:j + size] for ids in groups.values() for j in range(0, len(ids), size)]

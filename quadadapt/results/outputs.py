@@ -211,7 +211,8 @@ def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--ou
     quadadapt may not replace (a user's file put there meanwhile), the finished folder is kept
     beside it as ``NAME.new-PID`` and the error names it: hours of flights are not thrown away."""
     tmp, out = Path(tmp), Path(out)
-    try:
+    old = None
+    with _discarding(tmp, out, kind, flag):
         mark_folder(tmp, kind)
         try:
             target = check_folder_target(out, kind, flag)
@@ -220,7 +221,6 @@ def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--ou
             tmp.rename(kept)
             raise OutputError(f"{exc} (it changed while this {kind} was made; the new {kind} folder is kept as "
                               f"{kept})") from None
-        old = None
         if target.exists():
             old = target.parent / f".{target.name}.old-{os.getpid()}"
             if old.exists():
@@ -232,14 +232,22 @@ def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--ou
             if old is not None:  # put the earlier folder back
                 old.rename(target)
             raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _discarding(tmp: Path, out: str | Path, kind: str, flag: str) -> Iterator[None]:
+    """On any exception inside the block, remove the temporary folder ``tmp`` (``out`` is left as
+    it was); OS errors become one :class:`OutputError` line."""
+    try:
+        yield
     except OSError as exc:
         discard_folder(tmp)
         raise OutputError(f"{flag} {out}: could not write the {kind} folder: {_oserror(exc)}") from None
     except BaseException:
         discard_folder(tmp)
         raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -249,14 +257,8 @@ def building_folder(out: str | Path, kind: str, staged: str | Path | None = None
     ``out`` (:func:`commit_folder`); on any exception it is removed and ``out`` is left as it
     was, with OS errors as one :class:`OutputError` line."""
     tmp = Path(staged) if staged is not None else stage_folder(out, kind, flag)
-    try:
+    with _discarding(tmp, out, kind, flag):
         yield tmp
-    except OSError as exc:
-        discard_folder(tmp)
-        raise OutputError(f"{flag} {out}: could not write the {kind} folder: {_oserror(exc)}") from None
-    except BaseException:
-        discard_folder(tmp)
-        raise
     commit_folder(tmp, out, kind, flag)
 
 

@@ -23,7 +23,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from quadadapt.config.batching import check_batchable, shared_part
+from quadadapt.config.batching import check_batchable
 from quadadapt.config.log_layout import SUMMARY_COLUMNS
 from quadadapt.config import build
 from quadadapt.control.xp import ARRAY
@@ -42,10 +42,6 @@ from quadadapt.control.reference import Reference
 
 # The log columns a summary needs (offline fit, convergence times); full logs come from flying
 # a flight alone, which gives the same numbers.
-
-# What may differ between the flights of one batch is declared once, in config/batching.py.
-_shared_part = shared_part  # older name, read by campaign/benchmark.py
-
 
 class BatchFlight:
     """Fly a list of compatible scenarios together on one ``mujoco.batch.Batch``."""
