@@ -125,7 +125,7 @@ seeds:
 # `type: recommended` resolves to, written out so that the suite's size scaling sees an iv entry
 # and scales its row_std_nm; tests/test_change_detection.py checks the two agree).
 estimators:
-  - {type: iv, name: recommended, torque: lagged, com: true, ci_hac: true, cusum_threshold: 16.0}
+  - {type: iv, name: recommended, torque: lagged, com: true, ci_hac: true, cusum_threshold: 16.0, instrument_shift_periods: 1}
   - {type: rls, torque: lagged, bias: true}
   - {type: iv, torque: lagged, bias: true}
   - {type: composite, torque: lagged, bias: true}

@@ -577,8 +577,10 @@ def build_parser() -> argparse.ArgumentParser:
     identify_log.add_argument("--vehicle", default="crazyflie2", help="vehicle whose models/<vehicle>/params.yaml gives the "
                                                                       "thrust curve, rotor geometry and motor lag (default: crazyflie2)")
     identify_log.add_argument("--segment", metavar="T0:T1", help="time slice of the log in its own clock, seconds (default: all)")
-    identify_log.add_argument("--estimators", help=f"comma-separated zoo types (rls, iv, ...), module:Class, or a YAML file of "
-                                                   f"scenario estimators: entries (default: rls,iv)")
+    identify_log.add_argument("--estimators", help="comma-separated: recommended (the preset), zoo types (rls, iv, ...), "
+                                                   "module:Class, or a YAML file of scenario estimators: entries; the "
+                                                   "row_std_nm of rls/iv/recommended follows the vehicle unless given "
+                                                   "(default: recommended,rls,iv)")
     identify_log.add_argument("--motor-tau-s", type=bounded(0, 10), metavar="X",
                               help="first-order motor lag on the command, s (default: the vehicle's, 0.0716 for crazyflie2)")
     identify_log.add_argument("--out", help="run folder (default: runs/identify-log-<log name>)")

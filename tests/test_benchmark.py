@@ -576,7 +576,8 @@ def _digest(items) -> str:
 
 # Options added to the schema after the recording, at their defaults (off: they change no flight),
 # and the recommended configuration, added to the suite as its first row after the recording.
-_ADDED_ESTIMATOR_KEYS = {"com", "com_prior_std_m", "ci_hac", "cusum_threshold", "cusum_drift", "cusum_warmup_points"}
+_ADDED_ESTIMATOR_KEYS = {"com", "com_prior_std_m", "ci_hac", "cusum_threshold", "cusum_drift", "cusum_warmup_points",
+                         "instrument_shift_periods"}
 _ADDED_ESTIMATORS = {"recommended"}
 _ADDED_CONTROLLER_KEYS = {"delay_compensation"}
 
@@ -586,7 +587,8 @@ def _as_recorded(plain: dict) -> dict:
     assert all(plain["controller"][k] is None for k in _ADDED_CONTROLLER_KEYS)
     out["controller"] = {k: v for k, v in plain["controller"].items() if k not in _ADDED_CONTROLLER_KEYS}
     kept = [e for e in plain["estimators"] if e["name"] not in _ADDED_ESTIMATORS]
-    assert all(not e.get("com") and not e.get("ci_hac") and e.get("cusum_threshold") is None for e in kept)
+    assert all(not e.get("com") and not e.get("ci_hac") and e.get("cusum_threshold") is None
+               and not e.get("instrument_shift_periods") for e in kept)
     out["estimators"] = [{k: v for k, v in e.items() if k not in _ADDED_ESTIMATOR_KEYS} for e in kept]
     return out
 

@@ -253,10 +253,11 @@ def test_recommended_preset_resolves_to_the_iv_with_every_real_vehicle_option():
 
     sc = _zoo(type="recommended")
     sec = sc.estimators[0]
-    assert (sec.type, sec.name, sec.torque, sec.com, sec.ci_hac, sec.cusum_threshold) == \
-        ("iv", "recommended", "lagged", True, True, CUSUM_THRESHOLD)
+    assert (sec.type, sec.name, sec.torque, sec.com, sec.ci_hac, sec.cusum_threshold, sec.instrument_shift_periods) == \
+        ("iv", "recommended", "lagged", True, True, CUSUM_THRESHOLD, 1)
     est = _zoo_estimator(sec, sc)
     assert isinstance(est, IVEstimator) and est.tau_motor_s == sc.rotors.tau_m_s
+    assert est.instrument_shift_periods == 1
     override = _zoo(type="recommended", name="rec2", window_s=0.1, cusum_threshold=None).estimators[0]
     assert (override.name, override.window_s, override.cusum_threshold, override.com) == ("rec2", 0.1, None, True)
 

@@ -93,7 +93,8 @@ def test_several_physics_steps_per_period_with_every_integrator(integrator, roto
     _same(*_both(scenario))
 
 
-ZOO = [{"type": "rls"}, {"type": "iv", "window_s": 0.02}, {"type": "drem"}, {"type": "concurrent"},
+ZOO = [{"type": "rls"}, {"type": "iv", "window_s": 0.02}, {"type": "recommended", "window_s": 0.02}, {"type": "drem"},
+       {"type": "concurrent"},
        {"type": "composite"}, {"type": "rls", "name": "rlsf", "form": "filter", "forgetting_time_s": 1.0,
                                "cov_trace_max": 50.0, "products": True, "bias": True},
        {"type": "paper", "name": "paper_robust", "robust": {"sigma_1_s": 0.05, "dead_zone_rad_s": 0.01}}]
@@ -147,7 +148,7 @@ def test_compiled_batch_gives_the_python_batch_and_the_single_flight_numbers(cfg
 @pytest.mark.parametrize("realism", ["sensors", "wind", "events", "all"])
 def test_a_realistic_batch_with_the_zoo_gives_the_python_numbers(realism):
     _kernels_or_skip()
-    raw = {"estimators": ZOO[:5], "rotors": {"mode": "limited", "tau_m_s": 0.02}, "simulation": {"duration_s": 0.25},
+    raw = {"estimators": ZOO[:6], "rotors": {"mode": "limited", "tau_m_s": 0.02}, "simulation": {"duration_s": 0.25},
            **REALISM[realism]}
     scenarios = [_scenario(**raw), _scenario(**{**raw, "seed": 3, "controller": {"alpha": 25.0}})]
     python = BatchFlight(scenarios, full_log=True, path="python").run()

@@ -104,7 +104,7 @@ _RLS = {**_REGRESSION, "form": "window", "window_s": 0.05, "forgetting_time_s": 
         "ci_hac": False, "cusum_threshold": None, "cusum_drift": 0.5, "cusum_warmup_points": 10}
 _ZOO_PINS = {
     "rls": _RLS,
-    "iv": {**_RLS, "instrument_delay_windows": 1},
+    "iv": {**_RLS, "instrument_delay_windows": 1, "instrument_shift_periods": 0},
     "composite": {**_REGRESSION, "gamma1": 30.0, "gamma2": 0.1, "pe_rate_1_s": 20.0},
     "concurrent": {**_REGRESSION, "rate_1_s": 50.0, "stack_size": 20, "record_interval_s": 0.05},
     "drem": {**_REGRESSION, "rate_1_s": 20.0, "extension_forgetting_1_s": 0.5},
@@ -316,4 +316,4 @@ def test_the_change_test_and_the_recommended_preset_are_todays():
     assert (rls.CUSUM_DRIFT, rls.CUSUM_THRESHOLD, rls.CUSUM_WARMUP_POINTS, rls.CUSUM_CLIP, rls.CUSUM_RHO_MAX) == \
         (0.5, 16.0, 10, 3.0, 0.9)
     assert S.RECOMMENDED_ESTIMATOR == {"type": "iv", "name": "recommended", "torque": "lagged", "com": True,
-                                       "ci_hac": True, "cusum_threshold": 16.0}
+                                       "ci_hac": True, "cusum_threshold": 16.0, "instrument_shift_periods": 1}

@@ -108,7 +108,7 @@ def csv_path(flight, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def usd_result(usd_path):
-    return il.identify(read_log(usd_path, VEHICLE), VEHICLE, estimators="rls,iv")
+    return il.identify(read_log(usd_path, VEHICLE), VEHICLE)  # the default set: recommended, rls, iv
 
 
 def _err(est, true=TRUE_KG_M2) -> np.ndarray:
@@ -159,7 +159,8 @@ def test_the_usd_and_csv_readers_give_the_same_log(usd_path, csv_path, flight):
 # ---------------------------------------------------------------------------- the oracle
 def test_the_estimators_recover_the_simulated_inertia_from_the_usd_log(usd_result):
     s = usd_result.summary
-    for name in ("rls", "iv"):
+    assert list(s["estimators"]) == ["recommended", "rls", "iv"]
+    for name in ("recommended", "rls", "iv"):
         err = _err(s["estimators"][name]["final_kg_m2"])
         assert np.all(np.abs(err) < TOL), f"{name}: relative errors {err}"
     assert s["identified_axes"] == ["x", "y", "z"] and s["not_identified_axes"] == []
@@ -170,6 +171,9 @@ def test_the_offline_fits_recover_the_simulated_inertia(usd_result):
     for fit in (usd_result.offline, usd_result.offline_interval):
         err = _err(fit.inertia_kg_m2)
         assert np.all(np.abs(err) < TOL), f"offline ({fit.form}): relative errors {err}"
+        assert np.all(np.abs(fit.com_m[:2]) < 1e-6)  # the simulated CoM is the rotors' centre (m)
+    iv = usd_result.summary["offline_fit_iv"]
+    assert iv["instrument_shift_periods"] == 1 and np.all(np.abs(_err(iv["inertia_kg_m2"])) < TOL)
 
 
 def test_the_estimates_start_elsewhere_and_converge(usd_result):
@@ -294,7 +298,7 @@ REAL = {}
 
 def _real(name: str) -> dict:
     if name not in REAL:
-        REAL[name] = il.identify(il.resolve_log(name, VEHICLE), VEHICLE, estimators="rls").summary
+        REAL[name] = il.identify(il.resolve_log(name, VEHICLE), VEHICLE, estimators="recommended,rls").summary
     return REAL[name]
 
 
@@ -302,20 +306,27 @@ ESCHMANN = np.array([1.029e-5, 1.105e-5])
 
 
 def test_log15_gives_the_published_roll_and_pitch_inertia():
-    """The recommended estimator (window-form RLS) on log15 55-90 s: Ixx, Iyy within 15 % of
-    Eschmann 2024 and within 2 % of the offline fit of the same segment; Izz not identified."""
+    """The recommended estimator (the preset as a replay flies it: the shifted-instrument IV with
+    the CoM, on the log stage's torque) on log15 55-90 s: Ixx, Iyy within 15 % of Eschmann 2024
+    and within 2 % of the offline (least-squares) fit of the same segment, and its own form's
+    offline fit (the batch IV) to 0.1 %, which checks the recursion on real data; Izz not
+    identified."""
     s = _real("log15_55_90")
-    rls = np.array(s["estimators"][il.RECOMMENDED]["final_kg_m2"])
-    assert np.all(np.abs(rls[:2] / ESCHMANN - 1) < 0.15), rls
+    assert s["recommended_estimator"] == il.RECOMMENDED == "recommended"
+    rec = np.array(s["estimators"][il.RECOMMENDED]["final_kg_m2"])
+    assert np.all(np.abs(rec[:2] / ESCHMANN - 1) < 0.15), rec
     off = np.array(s["offline_fit"]["inertia_kg_m2"])
-    assert np.all(np.abs(rls[:2] / off[:2] - 1) < 0.02), (rls, off)
+    assert np.all(np.abs(rec[:2] / off[:2] - 1) < 0.02), (rec, off)
+    off_iv = np.array(s["offline_fit_iv"]["inertia_kg_m2"])
+    assert np.all(np.abs(rec / off_iv - 1) < 1e-3), (rec, off_iv)
+    assert "alarms_s" not in s["estimators"][il.RECOMMENDED]  # no change test on a log (il.LOG_RECOMMENDED)
     assert s["identified_axes"] == ["x", "y"] and s["not_identified_axes"] == ["z"]
 
 
 def test_the_yaw_segments_identify_izz_and_agree():
     a, b = _real("log16_32_38"), _real("log16_45_49")
     assert "z" in a["identified_axes"] and "z" in b["identified_axes"]
-    za, zb = a["estimators"]["rls"]["final_kg_m2"][2], b["estimators"]["rls"]["final_kg_m2"][2]
+    za, zb = (x["estimators"][il.RECOMMENDED]["final_kg_m2"][2] for x in (a, b))
     assert abs(za / zb - 1) < 0.10, (za, zb)
 
 
@@ -377,8 +388,9 @@ def test_on_the_oracle_log_the_identified_inertia_predicts_the_rates(usd_result)
     assert [h["label"] for h in block["horizons"]] == ["1 step", "10 ms", "50 ms", "100 ms"]
     sets = block["parameter_sets"]
     assert set(sets) == {"identified", "eschmann2024", "foerster2015"}
-    assert sets["identified"]["simulated_kg_m2"] == pytest.approx(usd_result.summary["estimators"]["rls"]["final_kg_m2"],
-                                                                  rel=1e-12)
+    assert usd_result.summary["recommended_estimator"] == "recommended"
+    assert sets["identified"]["simulated_kg_m2"] == pytest.approx(
+        usd_result.summary["estimators"]["recommended"]["final_kg_m2"], rel=1e-12)
     assert sets["eschmann2024"]["simulated_kg_m2"][2] == pytest.approx(VEHICLE.references["model"][2])  # Izz: the model's
     for label in ("1 step", "10 ms", "50 ms", "100 ms"):
         ident = np.array(sets["identified"]["rms_rad_s"][label])
@@ -419,3 +431,26 @@ def test_on_log15_the_rate_prediction_as_the_docs_say():
         assert foer[1] < ident[1], label
         assert np.all(np.array(b["hold_rms_rad_s"][label][:2]) > ident[:2]), label
     assert b["hold_rms_rad_s"]["10 ms"][2] < min(sets[k]["rms_rad_s"]["10 ms"][2] for k in sets)
+
+
+def test_the_recommended_entry_on_a_log_takes_the_stages_torque_and_no_change_test(tmp_path):
+    start = il.starting_estimate(VEHICLE)
+    (entry,) = il.estimator_entries("recommended", start)
+    assert entry["type"] == "recommended" and entry["torque"] == "commanded" and entry["cusum_threshold"] is None
+    assert entry["row_std_nm"] < 1e-4  # scaled to the Crazyflie
+    path = tmp_path / "e.yaml"
+    path.write_text("- {type: recommended, name: mine, torque: lagged}\n- {type: recommended, name: two, row_std_nm: 0.002}\n")
+    mine, two = il.estimator_entries(str(path), start)
+    assert (mine["torque"], mine["cusum_threshold"]) == ("lagged", None)  # what the entry says is kept
+    assert two["row_std_nm"] == 0.002 and two["torque"] == "commanded"
+    with pytest.raises(il.IdentifyLogError, match="did you mean 'recommended'"):
+        il.estimator_entries("recomended", start)
+
+
+def test_the_com_is_estimated_on_a_real_log_and_agrees_with_the_offline_fit():
+    """The replay hands the estimators the collective thrust (the CoM's column): on log15 the
+    recommended estimator's (rx, ry) is the offline fit's, half a millimetre off the centre."""
+    s = _real("log15_55_90")
+    rec = np.array(s["estimators"][il.RECOMMENDED]["com_m"][:2])
+    off = np.array(s["offline_fit"]["com_m"][:2])
+    assert abs(rec[0]) > 2e-4 and np.all(np.abs(rec - off) < 5e-5), (rec, off)

@@ -1129,6 +1129,7 @@ def short_error(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
+_WORKER_BLOCKED = {signal.SIGINT, signal.SIGTERM}
 FIGURE_WORKER_TIMEOUT_S = 600.0  # a worker that has sent nothing by then is stopped (a hung worker must not hang the campaign)
 
 
@@ -1149,6 +1150,9 @@ def _draw_in_worker(conn, suite: Suite, results: list[dict], board: dict[str, An
     """The worker's whole life: draw (:func:`draw_figures`), send the PNG bytes and the note back."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # a ^C reaches the whole group: the campaign stops the worker itself
     signal.signal(signal.SIGTERM, signal.SIG_DFL)  # (not the campaign's handler, inherited through fork)
+    # The parent forked with both blocked (FigureWorker): a stop sent before this point waited,
+    # and now ends the worker quietly instead of raising the campaign's Interrupted in the child.
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _WORKER_BLOCKED)
     try:
         out = draw_figures(suite, results, board, folder)
     except BaseException as exc:  # noqa: BLE001 - whatever happens, the campaign gets one line
@@ -1175,12 +1179,19 @@ class FigureWorker:
         sys.stdout.flush()  # what is buffered here would otherwise be written twice
         sys.stderr.flush()
         proc = ctx.Process(target=_draw_in_worker, args=(send, *self._args), daemon=True, name="quadadapt-figures")
+        # A stop (close() on a failed write, a SIGTERM) can reach the child before it has set its
+        # own handlers: the campaign's SIGTERM handler, inherited through fork, then raised in the
+        # child's start-up and printed a traceback. Forked with both signals blocked, the child
+        # unblocks them after setting its handlers (_draw_in_worker).
+        old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, _WORKER_BLOCKED)
         try:
             proc.start()
         except OSError:  # no process to be had: draw here
             recv.close()
             send.close()
             return
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         send.close()
         self._proc, self._conn, self.forked = proc, recv, True
 

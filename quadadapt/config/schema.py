@@ -11,6 +11,7 @@ away from overflow, underflow and values MuJoCo would reject only at run time.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import functools
 import math
 from collections.abc import Mapping
@@ -550,6 +551,7 @@ class IVEstimatorSection(RLSEstimatorSection):
     type: Literal["iv"] = "iv"
     name: SafeName = IVEstimator.name
     instrument_delay_windows: Int(ge=1, le=100) = declared(IVEstimator, "instrument_delay_windows")
+    instrument_shift_periods: Int(ge=0, le=1000) = declared(IVEstimator, "instrument_shift_periods")
 
     @model_validator(mode="after")
     def _window_form(self) -> IVEstimatorSection:
@@ -645,12 +647,16 @@ def _unique_names(estimators: tuple) -> tuple:
 
 # The recommended configuration for a real vehicle (docs/estimation.md leads with it): a named
 # preset that the schema resolves into an IV section with these options; any option given beside
-# ``type: recommended`` replaces the preset's. Why each: the IV is unbiased under gyro noise, the
-# lag model and the CoM are what a real vehicle's torque holds, ci_hac calibrates the interval,
-# the change test re-converges after a payload drop (estimators/rls.py).
+# ``type: recommended`` replaces the preset's. Why each: the IV is unbiased under gyro noise, and
+# its shifted instrument (the same window one sample earlier, estimators/iv.py) stays strongly
+# correlated with the regressor on slow paths and on a real vehicle's fast ones, where the
+# earlier window's head does not; the lag model and the CoM are what a real vehicle's torque
+# holds, ci_hac calibrates the interval, the change test re-converges after a payload drop
+# (estimators/rls.py).
 RECOMMENDED = "recommended"
 RECOMMENDED_ESTIMATOR: dict[str, Any] = {"type": "iv", "name": RECOMMENDED, "torque": "lagged", "com": True,
-                                         "ci_hac": True, "cusum_threshold": CUSUM_THRESHOLD}
+                                         "ci_hac": True, "cusum_threshold": CUSUM_THRESHOLD,
+                                         "instrument_shift_periods": 1}
 
 
 def resolve_preset(entry: Any) -> Any:
@@ -661,10 +667,27 @@ def resolve_preset(entry: Any) -> Any:
     return entry
 
 
+def _preset_hint(entry: Any, i: int) -> None:
+    """A misspelt preset name gets its did-you-mean (the union's own check only knows the record
+    types, since the preset is resolved before it)."""
+    tag = entry.get("type") if isinstance(entry, Mapping) else None
+    if not isinstance(tag, str) or tag == RECOMMENDED:
+        return
+    tags = [m.__dataclass_fields__["type"].default for m in ESTIMATOR_TYPES]
+    if tag in tags:
+        return
+    hint = difflib.get_close_matches(tag[:100], [*tags, RECOMMENDED], n=1)
+    if hint and hint[0] == RECOMMENDED:
+        raise fail(f"must be one of {tags} or the preset {RECOMMENDED!r}, got {short(tag)} (did you mean {RECOMMENDED!r}?)",
+                   f"[{i}].type")
+
+
 def _estimator_list(value: Any) -> Any:
     if value is None:
         return ()
     if isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _preset_hint(v, i)
         return tuple(resolve_preset(v) for v in value)
     raise fail(f"expected a list of estimators (each a mapping with a type:), got {type(value).__name__} {short(value)}")
 

@@ -25,6 +25,23 @@ consecutive windows share an end sample, so under gyro noise the residuals are M
 With ``ci_hac`` a positive lag-1 correlation (smooth model error: unmodelled lag, gusts) is
 extrapolated to all lags as an AR(1) (rls.py's module docstring); a negative one is left as is.
 
+The shifted instrument (``instrument_shift_periods`` s ≥ 1): the instrument of window
+[t_k, t_k+1] is the *same* window's regressor with its rate increments taken s samples earlier
+at both ends, (ν(t_k+1 − s·dt) − ν(t_k − s·dt))/T_w (the gyroscopic and thrust columns as the
+window's own). With a white gyro the samples t_k − s·dt and t_k+1 − s·dt carry noise independent
+of the residual's (which holds only the noise at t_k and t_k+1), so the instrument is valid; and
+being the same window one sample earlier it is correlated with the regressor almost perfectly on
+any path slower than the sample rate, where the earlier window's head decorrelates on a fast path
+(a real Crazyflie log: the earlier-window IV is −106 % off there, the shifted one within 2.3 %)
+and is a weak instrument on a slow one (figure-8 under the realistic IMU: 23 % against 1.9 %).
+Its noise shares the residual's axis but not its samples; in closed loop the noise at t_k
+reaches the true rate at t_k+1 − s·dt through the rate loop, a bias of order k_rate·dt/2 of the
+least-squares one (0.4 % of it at 8 1/s and 1 kHz). A gyro whose output is low-pass filtered
+(the Crazyflie firmware's) has noise correlated over a few samples: a shift of one sample then
+leaves part of the least-squares attenuation, and a larger s trades it against the model error
+that the longer lever brings in (log15: s = 1, 3, 5, 25 give −1.2, −2.2, −3.2, −12 % against the
+offline fit). The first window after a reset or a hole has no shifted start and gives no point.
+
 Limits: squared-rate columns (p², q², r², only with products) have noise mean σ², a small
 remaining bias ∝ σ²/ν²; the instrument needs the flight's regressor to change slowly compared
 with the delay (instrument_delay_windows · window_s).
@@ -40,10 +57,13 @@ instrument (one source for the shared recursion). State: rls.py's RLS_WIDTH colu
     I_QLEN, I_QHEAD            the instrument queue's fill and its oldest slot
     I_ERR                      1.0 once a window of a single period came (no instrument: the class
                                raises the one-line error; the kernel skips the point)
-    I_QUEUE                    (instrument_delay_windows + 1) slots of 3×PMAX whitened head rows
+    I_QUEUE                    (instrument_delay_windows + 1) slots of 3×PMAX whitened head rows;
+                               with the shift instead: S_LEN, S_NEXT (the ring's fill and next
+                               slot), S_HAVE_START, S_START (3: the window's shifted start rates),
+                               S_RING (3·s: the last s samples' rates), offsets from I_QUEUE
 
 (offsets in rls.py; width :func:`quadadapt.estimators.rls.iv_width`). Parameters: rls.py's row,
-PR_DELAY = instrument_delay_windows.
+PR_DELAY = instrument_delay_windows, PR_SHIFT = instrument_shift_periods (0: the earlier window).
 """
 
 from __future__ import annotations
@@ -55,7 +75,7 @@ import numpy as np
 from quadadapt.jit import kernel
 
 from .base import KIND_IV, RateSignals
-from .rls import I_ERR, I_HAVE_PREV, RLSEstimator, _answer, _covariance, _reset, _update, iv_width
+from .rls import I_ERR, I_HAVE_PREV, I_QUEUE, S_HAVE_START, S_LEN, S_NEXT, RLSEstimator, _answer, _covariance, _reset, _update, iv_width
 
 
 @kernel
@@ -89,6 +109,8 @@ class IVEstimator(RLSEstimator):
     control periods), plus
     instrument_delay_windows: how many windows back the instrument rows come from (≥ 1; the
         window's last period is always left out, so no rate sample is shared).
+    instrument_shift_periods: s ≥ 1: the shifted instrument instead (module docstring): this
+        window's regressor with its rate increments s samples earlier; 0: the earlier window.
     ``com`` (the CoM offset rx, ry) and ``ci_hac`` (the calibrated interval: the lag-1 term plus
     the AR(1) tail for a positive lag-1 correlation, rls.py) as for RLS.
     """
@@ -104,17 +126,24 @@ class IVEstimator(RLSEstimator):
         """As :meth:`.RLSEstimator.restart_regression`; the next point pairs with no earlier one."""
         super().restart_regression()
         self.state[:, I_HAVE_PREV] = 0.0
+        if self.instrument_shift_periods > 0:  # no shifted sample from before the hole
+            for col in (S_LEN, S_NEXT, S_HAVE_START):
+                self.state[:, I_QUEUE + col] = 0.0
 
-    def __init__(self, instrument_delay_windows: int = 1, form: str = "window", **kwargs: Any) -> None:
+    def __init__(self, instrument_delay_windows: int = 1, instrument_shift_periods: int = 0, form: str = "window",
+                 **kwargs: Any) -> None:
         if form != "window":
             raise ValueError("the IV estimator needs the window form (disjoint windows make the instrument independent)")
         if int(instrument_delay_windows) < 1:
             raise ValueError("instrument_delay_windows must be ≥ 1")
+        if int(instrument_shift_periods) < 0:
+            raise ValueError("instrument_shift_periods must be ≥ 0 (0: the earlier window's head)")
         self.instrument_delay_windows = int(instrument_delay_windows)
+        self.instrument_shift_periods = int(instrument_shift_periods)
         super().__init__(form="window", **kwargs)
 
     def new_state(self, n: int) -> np.ndarray:
-        return np.zeros((n, iv_width(self.instrument_delay_windows) + self._cusum_width()))
+        return np.zeros((n, iv_width(self.instrument_delay_windows, self.instrument_shift_periods) + self._cusum_width()))
 
     def update(self, sig: RateSignals, dt_s: float) -> None:
         super().update(sig, dt_s)

@@ -158,10 +158,11 @@ from quadadapt.jit import kernel
 
 from .base import (ANS_BIAS, ANS_ADAPTING, ANS_CI95, ANS_COM, ANS_COM_CI95, ANS_INERTIA, ANS_PRODUCTS, ANS_W1,
                    KIND_RLS, KernelEstimator, from_rows)
+from .base import SIG_NU
 from .regression import (COM_PRIOR_STD_M, NO_POINT, N_PRIMITIVES, PMAX, POINT_HEAD, REG_P, REG_WIDTH, RP_BIAS,
                          RP_COM, RP_NPAR, RP_PRODUCTS, RS_POINTS, RS_SPAN, ParameterLayout, check_regression,
                          eigh_rows, prior_scale, prior_scale_com, regression_params, regression_reset,
-                         regression_step, whiten)
+                         regression_step, regressor_row_com, whiten)
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
 
@@ -200,7 +201,8 @@ PR_FORGET, PR_TRACE_MAX, PR_EIG_MAX, PR_RESET_MIN = REG_P, REG_P + 1, REG_P + 2,
 PR_PRIOR_REL, PR_PROD_PRIOR, PR_BIAS_PRIOR, PR_ROW_STD, PR_DELAY = REG_P + 4, REG_P + 5, REG_P + 6, REG_P + 7, REG_P + 8
 PR_COM_PRIOR, PR_CI_HAC = REG_P + 9, REG_P + 10
 PR_CUSUM_H, PR_CUSUM_NU, PR_CUSUM_WARMUP = REG_P + 11, REG_P + 12, REG_P + 13
-RLS_P = REG_P + 14
+PR_SHIFT = REG_P + 14  # the IV's instrument_shift_periods s (0: the earlier window's head instead)
+RLS_P = REG_P + 15
 
 # Change detection (module docstring, "Change detection"): the block is the state row's last
 # C_WIDTH columns (after the IV's queue), present only when the test is on.
@@ -244,11 +246,33 @@ I_QLEN = I_PREV_Z + 3 * PMAX
 I_QHEAD = I_QLEN + 1
 I_ERR = I_QHEAD + 1
 I_QUEUE = I_ERR + 1  # (delay + 1) slots of 3 × PMAX instrument rows, a ring (I_QHEAD: the oldest)
+# The shifted instrument's block (instrument_shift_periods s > 0), after the queue (offsets
+# relative to its start): the rates of the last s samples (a ring), how many are in, the ring's
+# next slot, 1.0 once the shifted start of the current window is known, and that start's rates.
+S_LEN, S_NEXT, S_HAVE_START, S_START, S_RING = 0, 1, 2, 3, 6
 
 
-def iv_width(delay_windows: int) -> int:
-    """The IV's state width for ``delay_windows`` windows of instrument delay."""
+def iv_width(delay_windows: int, shift_periods: int = 0) -> int:
+    """The IV's state width for ``delay_windows`` windows of instrument delay (the earlier
+    window's head) or, with ``shift_periods`` s > 0, the shifted instrument's ring of s samples."""
+    if shift_periods > 0:
+        return I_QUEUE + S_RING + 3 * int(shift_periods)
     return I_QUEUE + (int(delay_windows) + 1) * 3 * PMAX
+
+
+@kernel
+def _shift_push(st: np.ndarray, s0: int, s: int, nu: np.ndarray, back: np.ndarray) -> bool:
+    """The shifted instrument's ring (at st[s0:]): ``back`` ← the rates of s samples ago (True
+    when the ring holds s samples), then this sample's rates ``nu`` go in."""
+    full = st[s0 + S_LEN] >= s
+    nxt = int(st[s0 + S_NEXT])
+    for a in range(3):
+        back[a] = st[s0 + S_RING + 3 * nxt + a]  # the oldest slot is the next to write
+        st[s0 + S_RING + 3 * nxt + a] = nu[a]
+    st[s0 + S_NEXT] = (nxt + 1) % s
+    if not full:
+        st[s0 + S_LEN] += 1.0
+    return full
 
 
 @kernel
@@ -411,6 +435,9 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
     ftp = np.zeros(PMAX)
     eps = np.zeros(3)
     den = np.zeros(3)
+    nu3 = np.zeros(3)
+    back = np.zeros(3)
+    shifted_inc = np.zeros(3)
     # Second pass (eigenvalue bound, resetting): which flights, their decompositions.
     decomposed = np.zeros(n, dtype=np.bool_)
     eig_lam = np.empty((n, PMAX))  # read only where decomposed
@@ -424,7 +451,25 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
         if cusum:
             state[i, state.shape[1] - C_WIDTH + C_CLOCK] += dt_s
         ready = regression_step(state, i, R_REG, params, PR_REG, sig, dt_s, phi, y, prim, head, inc)
-        if ready == NO_POINT:
+        shift = int(params[i, PR_SHIFT]) if iv else 0
+        if shift > 0:
+            # The rates s samples before this one: the shifted window's end (and, at a point, the
+            # next window's shifted start).
+            s0 = I_QUEUE
+            for a in range(3):
+                nu3[a] = sig[i, SIG_NU + a]
+            full = _shift_push(state[i], s0, shift, nu3, back)
+            if ready == NO_POINT:
+                continue
+            have_start = state[i, s0 + S_HAVE_START] != 0.0
+            for a in range(3):
+                start_a = state[i, s0 + S_START + a]
+                shifted_inc[a] = back[a] - start_a
+                state[i, s0 + S_START + a] = back[a]
+            state[i, s0 + S_HAVE_START] = 1.0 if full else 0.0
+            if not (have_start and full):
+                continue  # the first window (no shifted start yet): the regression goes on, no point is used
+        elif ready == NO_POINT:
             continue
         st = state[i]
         p = int(params[i, PR_REG + RP_NPAR])
@@ -432,7 +477,16 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
         row_std = params[i, PR_ROW_STD]
         st[R_CI_FRESH] = 0.0
         whiten(phi, y, scale, row_std, p, phi_s, y_s)
-        if iv:
+        if iv and shift > 0:
+            # The instrument: this window's regressor with its rate increments taken s samples
+            # earlier at both ends (iv.py, "The shifted instrument").
+            span = st[R_REG + RS_SPAN]
+            for a in range(3):
+                prim[a] = shifted_inc[a] / span
+            regressor_row_com(prim, params[i, PR_REG + RP_PRODUCTS] != 0.0,
+                              params[i, PR_REG + RP_BIAS] != 0.0, params[i, PR_REG + RP_COM] != 0.0, head, y_z)
+            whiten(head, y_z, scale, row_std, p, z, y_z)
+        elif iv:
             if ready != POINT_HEAD:
                 st[I_ERR] = 1.0  # windows of one period: no instrument (the class raises)
                 continue
@@ -932,6 +986,7 @@ class RLSEstimator(KernelEstimator):
         row[PR_PRIOR_REL], row[PR_PROD_PRIOR] = self.prior_rel_std, self.products_prior_rel_std
         row[PR_BIAS_PRIOR], row[PR_ROW_STD] = self.bias_prior_std_nm, self.row_std_nm
         row[PR_DELAY] = float(self.instrument_delay_windows)
+        row[PR_SHIFT] = float(getattr(self, "instrument_shift_periods", 0))
         row[PR_COM_PRIOR] = self.com_prior_std_m
         row[PR_CI_HAC] = float(self.ci_hac)
         if self.cusum_threshold is not None:  # NaN threshold: the test is off

@@ -347,6 +347,10 @@ class Piece:
     tau_hold_nm: np.ndarray = field(repr=False)
     tau_cmd_nm: np.ndarray = field(repr=False)
     thrust_n: np.ndarray = field(repr=False)
+    # The collective thrust (N, body z) as the torques come: held over each period (the model's,
+    # averaged like tau_hold_nm) and as commanded (for an estimator that models the lag itself).
+    collective_hold_n: np.ndarray = field(repr=False, default=None)
+    collective_cmd_n: np.ndarray = field(repr=False, default=None)
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
@@ -457,8 +461,14 @@ def prepare(log: FlightLog, vehicle: LogVehicle, segment_s: tuple[float, float] 
         tau_g = _interp(g, tp, tau_nm[a + i:a + j])
         hold = tau_g.copy()
         hold[:-1] = 0.5 * (tau_g[:-1] + tau_g[1:])
+        thrust_g = _interp(g, tp, thrust[a + i:a + j])
+        collective = thrust_g.sum(axis=1)
+        collective_hold = collective.copy()
+        collective_hold[:-1] = 0.5 * (collective[:-1] + collective[1:])
         pieces.append(Piece(t_s=g, nu_rad_s=_interp(g, tp, gyro[i:j]), tau_nm=tau_g, tau_hold_nm=hold,
-                            tau_cmd_nm=_hold(g, tp, tau_cmd[a + i:a + j]), thrust_n=_interp(g, tp, thrust[a + i:a + j])))
+                            tau_cmd_nm=_hold(g, tp, tau_cmd[a + i:a + j]), thrust_n=thrust_g,
+                            collective_hold_n=collective_hold,
+                            collective_cmd_n=_hold(g, tp, thrust_cmd[a + i:a + j]).sum(axis=1)))
     gaps = tuple((float(ts[k]), float(ts[k + 1])) for k in splits)
     return Replay(source=log.source, vehicle=vehicle, rotor_kind=log.rotor_kind, motor_tau_s=tau,
                   segment_s=(float(ts[0]), float(ts[-1])), log_span_s=span, period_s=period,

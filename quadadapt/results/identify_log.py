@@ -14,7 +14,8 @@ offline, and the run folder it leaves.
   spans the hole); its estimate and covariance carry on.
 - **Offline**: the batch least squares the flight summary uses as its reference
   (:func:`quadadapt.results.analysis.regressor`: the integrated momentum equation per interval,
-  trapezoid rule), on the same pieces and torque, reported in two forms: summed over disjoint
+  trapezoid rule), with the CoM's (rx, ry) fitted beside the moments (the thrust-proportional
+  torque, as the estimators' ``com`` option), on the same pieces and torque, reported in two forms: summed over disjoint
   windows of ``window_s`` (default 50 ms, the zoo's window form; the headline ``offline_fit``)
   and per interval as the flight summary does (``offline_fit_per_interval``; on a real gyro its
   noisy rate increments bias it low, errors in variables). The excitation diagnostics are the
@@ -38,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from quadadapt.config import parse_scenario, read_yaml, to_plain
+from quadadapt.config.schema import RECOMMENDED, RECOMMENDED_ESTIMATOR
 from quadadapt.config.build import estimators as build_estimators
 from quadadapt.errors import QuadadaptError
 from quadadapt.estimators.base import Estimator, RateSignals
@@ -49,8 +51,7 @@ from quadadapt.results.outputs import building_folder, check_folder_target
 
 KIND = "identify-log"  # the run folder's marker kind (results/outputs.py)
 SUMMARY, SIGNALS, RECORDING, ESTIMATORS = "summary.json", "signals.npz", "recording.rrd", "estimators.yaml"
-DEFAULT_ESTIMATORS = "rls,iv"
-RECOMMENDED = "rls"  # the window-form RLS: on log15 55-90 s closest to the offline fit (docs/real-flights.md)
+DEFAULT_ESTIMATORS = f"{RECOMMENDED},rls,iv"  # the recommended configuration (config/schema.py), and the two it is built on
 DEFAULT_WINDOW_S = 0.05  # the offline fit's windows: the zoo's default window form
 SETTLE_BAND_PCT = 2.0
 # An axis whose offline fit moves by more than this between the windowed and the per-interval
@@ -74,6 +75,32 @@ def _row_std_nm(start_kg_m2: tuple[float, float, float]) -> float:
     return 1e-3 * float(np.mean(start_kg_m2)) / table1
 
 
+RECOMMENDED_SHIFT = int(RECOMMENDED_ESTIMATOR["instrument_shift_periods"])  # the offline IV's instrument: the preset's
+# The recommended configuration on a log: the preset with two options that a replay decides
+# (docs/real-flights.md, measured on the shipped segments): the torque is the log stage's (its
+# motor model lags the normalised command before the thrust curve; the preset's torque: lagged
+# would lag the commanded torque again, linearly: on log15 that moved the estimate 1.5 % off the
+# same form's offline fit, which the stage's torque matches to 4 digits), and no change test (a
+# log is one vehicle, segmented where it changed; on real data the CUSUM alarmed on log10 and
+# log16 32-38 s, where no change is known, and kept only the data after the alarm). An entry
+# that gives either option keeps its own.
+LOG_RECOMMENDED = {"torque": "commanded", "cusum_threshold": None}
+_SCALED = ("rls", "iv", RECOMMENDED)  # the entries whose row_std_nm (an absolute torque) follows the vehicle
+
+
+def _for_log(entry: Any, start_kg_m2: tuple[float, float, float]) -> Any:
+    """An estimators entry as a replay flies it: the row error of rls/iv/recommended scaled to
+    the vehicle, the recommended preset with LOG_RECOMMENDED, where the entry does not say."""
+    if not isinstance(entry, dict):
+        return entry
+    out = dict(entry)
+    if out.get("type") == RECOMMENDED:
+        out = {**LOG_RECOMMENDED, **out}
+    if out.get("type") in _SCALED and "row_std_nm" not in out:
+        out["row_std_nm"] = float(f"{_row_std_nm(start_kg_m2):.3g}")
+    return out
+
+
 def estimator_entries(spec: str | None, start_kg_m2: tuple[float, float, float]) -> list[dict]:
     """``--estimators``: comma-separated zoo types (``rls``, ``iv``, ...: their defaults, with the
     row error scaled to the vehicle) and ``module:Class`` / ``file.py:Class`` (a user's class), or
@@ -90,7 +117,9 @@ def estimator_entries(spec: str | None, start_kg_m2: tuple[float, float, float])
             raw = raw.get("estimators")
         if not isinstance(raw, list) or not raw:
             raise IdentifyLogError(f"--estimators {text}: expected a YAML list of estimator entries (or estimators: [...])")
-        return raw
+        # The least-squares family's row error follows the vehicle where the file does not give it
+        # (as for the names below, and as the benchmark's --base scales it).
+        return [_for_log(e, start_kg_m2) for e in raw]
     out = []
     for item in (s.strip() for s in text.split(",")):
         if not item:
@@ -100,18 +129,15 @@ def estimator_entries(spec: str | None, start_kg_m2: tuple[float, float, float])
         elif item == "paper":
             raise IdentifyLogError("--estimators paper: the paper's law adapts on the control law's tracking error, which "
                                    "a log does not have; use a regression estimator (rls, iv, ...)")
-        elif item in ZOO:
-            entry: dict[str, Any] = {"type": item, "name": item}
-            if item in ("rls", "iv"):
-                entry["row_std_nm"] = float(f"{_row_std_nm(start_kg_m2):.3g}")
-            out.append(entry)
+        elif item in ZOO or item == RECOMMENDED:
+            out.append(_for_log({"type": item, "name": item}, start_kg_m2))
         else:
             import difflib
 
-            close = difflib.get_close_matches(item, sorted(ZOO), n=1)
+            close = difflib.get_close_matches(item, [RECOMMENDED, *sorted(ZOO)], n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise IdentifyLogError(f"--estimators {item}: unknown estimator{hint}; give zoo types "
-                                   f"({', '.join(sorted(ZOO))}), module:Class, or a YAML file of entries")
+            raise IdentifyLogError(f"--estimators {item}: unknown estimator{hint}; give {RECOMMENDED!r} (the preset), zoo "
+                                   f"types ({', '.join(sorted(ZOO))}), module:Class, or a YAML file of entries")
     if not out:
         raise IdentifyLogError(f"--estimators {spec!r}: no estimator named")
     return out
@@ -185,6 +211,7 @@ def replay_online(replay: Replay, ests: list[Estimator], lagged: list[bool]) -> 
             for est in ests:
                 _restart_regression(est)
         nu, hold, cmd = piece.nu_rad_s, piece.tau_hold_nm, piece.tau_cmd_nm
+        thrust_hold, thrust_cmd = piece.collective_hold_n, piece.collective_cmd_n
         for j in range(len(piece)):
             rates = _vec(nu[j])
             t = float(piece.t_s[j])
@@ -193,7 +220,8 @@ def replay_online(replay: Replay, ests: list[Estimator], lagged: list[bool]) -> 
                 ci_idx.append(k)
             for e, est in enumerate(ests):
                 tau = _vec(cmd[j]) if lagged[e] else _vec(hold[j])
-                est.update(RateSignals(t, rates, rates, zero, zero, zero, zero, tau, False), dt)
+                thrust = float(thrust_cmd[j] if lagged[e] else thrust_hold[j])  # the CoM option's column
+                est.update(RateSignals(t, rates, rates, zero, zero, zero, zero, tau, False, thrust_n=thrust), dt)
                 est_rows[e][k] = est.inertia_kg_m2
                 if sample_ci:
                     ci = est.ci95_kg_m2()
@@ -223,32 +251,55 @@ class OfflineFit:
     rows: int
     residual_t_s: np.ndarray = field(repr=False)
     residual_nm: np.ndarray = field(repr=False)
+    com_m: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))  # fitted (rx, ry, NaN), m, body frame
 
 
-def _piece_rows(replay: Replay, window_s: float | None):
-    """Per piece: (end times (w,), Φ (w, 3, 6), y (w, 3), span (w,)) of the regression rows."""
+def _piece_rows(replay: Replay, window_s: float | None, shift: int = 0):
+    """Per piece: (end times (w,), Φ (w, 3, 8), y (w, 3), span (w,), Z (w, 3, 8)) of the
+    regression rows; Φ's columns: the six inertia entries, then the CoM's (rx, ry)
+    (analysis.com_columns with the collective thrust along body z). Z: with ``shift`` s > 0 the
+    shifted instrument (estimators/iv.py): Φ with each row's rate increment taken s samples
+    earlier at both ends (rows whose start has no sample s earlier are left out of all four);
+    else Φ itself."""
     out = []
     for p in replay.pieces:
         phi, y = analysis.regressor(p.t_s, p.nu_rad_s, p.tau_nm)
-        phi, y = phi.reshape(-1, 3, 6), y.reshape(-1, 3)
+        force = np.zeros((len(p), 3))
+        force[:, 2] = p.thrust_n.sum(axis=1)
+        phi = np.concatenate([phi, analysis.com_columns(p.t_s, force)], axis=1)
+        phi, y = phi.reshape(-1, 3, 8), y.reshape(-1, 3)
         span = np.diff(p.t_s)
         t_end = p.t_s[1:]
+        w = 1 if window_s is None else max(1, int(round(window_s / replay.period_s)))
+        m = (len(phi) // w) * w
+        if m == 0:
+            continue
         if window_s is not None:
-            w = max(1, int(round(window_s / replay.period_s)))
-            m = (len(phi) // w) * w
-            if m == 0:
-                continue
-            phi = phi[:m].reshape(-1, w, 3, 6).sum(axis=1)
+            phi = phi[:m].reshape(-1, w, 3, 8).sum(axis=1)
             y = y[:m].reshape(-1, w, 3).sum(axis=1)
             span = span[:m].reshape(-1, w).sum(axis=1)
             t_end = t_end[:m].reshape(-1, w)[:, -1]
-        out.append((t_end, phi, y, span))
+        z = phi
+        if shift > 0:
+            # The momentum increment L(ν_end) − L(ν_start) of each row, and the same s samples earlier.
+            lmap = np.zeros((len(p), 3, 8))
+            lmap[:, :, :6] = analysis._inertia_map(p.nu_rad_s)
+            starts = np.arange(len(phi)) * w
+            keep = starts >= shift
+            starts = starts[keep]
+            phi, y, span, t_end = phi[keep], y[keep], span[keep], t_end[keep]
+            if not len(phi):
+                continue
+            z = phi - (lmap[starts + w] - lmap[starts]) + (lmap[starts + w - shift] - lmap[starts - shift])
+        out.append((t_end, phi, y, span, z))
     return out
 
 
-def offline_fit(replay: Replay, window_s: float | None = DEFAULT_WINDOW_S) -> OfflineFit:
-    """The flight summary's batch fit (analysis.py) on the replay; ``window_s`` None: per interval."""
-    parts = _piece_rows(replay, window_s)
+def offline_fit(replay: Replay, window_s: float | None = DEFAULT_WINDOW_S, instrument_shift: int = 0) -> OfflineFit:
+    """The flight summary's batch fit (analysis.py) on the replay; ``window_s`` None: per interval.
+    ``instrument_shift`` s > 0: the batch IV with the shifted instrument instead (the recommended
+    estimator's form offline: θ = (Zᵀ A)⁻¹ Zᵀ b, no prior); its tensor is NaN (not fitted)."""
+    parts = _piece_rows(replay, window_s, instrument_shift)
     nan3 = np.full(3, np.nan)
     if not parts:
         return OfflineFit("window" if window_s else "interval", window_s or replay.period_s, nan3,
@@ -258,20 +309,34 @@ def offline_fit(replay: Replay, window_s: float | None = DEFAULT_WINDOW_S) -> Of
     y = np.concatenate([q[2] for q in parts])
     span = np.concatenate([q[3] for q in parts])
     # Rows as mean torques (N·m): each divided by its span, so windows of unequal length weigh alike.
-    a_diag = (phi[:, :, :3] / span[:, None, None]).reshape(-1, 3)
-    a_full = (phi / span[:, None, None]).reshape(-1, 6)
+    # The CoM (rx, ry) is fitted with the inertia: a real vehicle's is never at the rotors' centre,
+    # and its thrust-proportional torque would otherwise land in the moments (the recommended
+    # estimator models it too).
+    rows = phi / span[:, None, None]
+    a_diag = np.concatenate([rows[:, :, :3], rows[:, :, 6:]], axis=2).reshape(-1, 5)
+    a_full = rows.reshape(-1, 8)
     b = (y / span[:, None]).reshape(-1)
-    diag, _, rank, _ = np.linalg.lstsq(a_diag, b, rcond=None)
-    if rank < 3:
-        diag = nan3
-    full, _, rank6, _ = np.linalg.lstsq(a_full, b, rcond=None)
-    if rank6 < 6:
-        full = np.full(6, np.nan)
-    ixx, iyy, izz, ixy, ixz, iyz = full
+    if instrument_shift > 0:
+        zr = np.concatenate([q[4] for q in parts]) / span[:, None, None]
+        z_diag = np.concatenate([zr[:, :, :3], zr[:, :, 6:]], axis=2).reshape(-1, 5)
+        gram = z_diag.T @ a_diag
+        ok = np.linalg.cond(gram) < 1e12
+        sol = np.linalg.solve(gram, z_diag.T @ b) if ok else np.full(5, np.nan)
+        full = np.full(8, np.nan)
+    else:
+        sol, _, rank, _ = np.linalg.lstsq(a_diag, b, rcond=None)
+        if rank < 5:
+            sol = np.full(5, np.nan)
+        full, _, rank8, _ = np.linalg.lstsq(a_full, b, rcond=None)
+        if rank8 < 8:
+            full = np.full(8, np.nan)
+    diag = sol[:3]
+    ixx, iyy, izz, ixy, ixz, iyz = full[:6]
     tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    resid = (b - a_diag @ diag).reshape(-1, 3)
-    return OfflineFit("window" if window_s else "interval", window_s or replay.period_s, diag, tensor,
-                      float(np.sqrt(np.mean(resid ** 2))), int(len(b)), t_end, resid)
+    resid = (b - a_diag @ sol).reshape(-1, 3)
+    form = ("window" if window_s else "interval") + (f"-iv-shift{instrument_shift}" if instrument_shift > 0 else "")
+    return OfflineFit(form, window_s or replay.period_s, diag, tensor,
+                      float(np.sqrt(np.mean(resid ** 2))), int(len(b)), t_end, resid, np.array([sol[3], sol[4], np.nan]))
 
 
 @dataclass(frozen=True)
@@ -398,8 +463,9 @@ def identify(log: FlightLog, vehicle: LogVehicle, *, segment_s: tuple[float, flo
     tracks = replay_online(replay, ests, lagged)
     offline = offline_fit(replay, window_s)
     per_interval = offline_fit(replay, None)
+    offline_iv = offline_fit(replay, window_s, instrument_shift=RECOMMENDED_SHIFT)
     exc = excitation(replay, np.array(start))
-    summary = build_summary(replay, scenario, ests, tracks, offline, per_interval, exc, start)
+    summary = build_summary(replay, scenario, ests, tracks, offline, per_interval, exc, start, offline_iv)
     comparison = None
     if sim_vs_real:
         comparison, block = sim_vs_real_block(replay, summary)
@@ -423,12 +489,16 @@ def _settle(track: Track, target: np.ndarray) -> list[float | None]:
 def _fit_entry(fit: OfflineFit, refs: dict[str, dict[str, Any]]) -> dict[str, Any]:
     return {"form": fit.form, "window_s": fit.window_s, "inertia_kg_m2": [float(v) for v in fit.inertia_kg_m2],
             "tensor_kg_m2": [[float(v) for v in row] for row in fit.tensor_kg_m2], "residual_rms_nm": fit.residual_rms_nm,
-            "rows": fit.rows, "vs_references_pct": {k: _pct(fit.inertia_kg_m2, r["inertia_kg_m2"]) for k, r in refs.items()}}
+            "rows": fit.rows, "vs_references_pct": {k: _pct(fit.inertia_kg_m2, r["inertia_kg_m2"]) for k, r in refs.items()},
+            "com_m": [float(v) for v in fit.com_m]}
 
 
 def build_summary(replay: Replay, scenario: Any, ests: list[Estimator], tracks: list[Track], offline: OfflineFit,
-                  per_interval: OfflineFit, exc: Excitation, start: tuple[float, float, float]) -> dict[str, Any]:
-    """The summary.json of an identify-log run (strict JSON: NaN/inf as null, with reasons)."""
+                  per_interval: OfflineFit, exc: Excitation, start: tuple[float, float, float],
+                  offline_iv: OfflineFit | None = None) -> dict[str, Any]:
+    """The summary.json of an identify-log run (strict JSON: NaN/inf as null, with reasons).
+    ``offline_iv``: the recommended estimator's form offline (offline_fit's instrument_shift),
+    reported beside the least-squares fits with each estimator's distance to it."""
     from quadadapt.results.summary import strict_json
 
     refs = references(replay.vehicle)
@@ -448,8 +518,16 @@ def build_summary(replay: Replay, scenario: Any, ests: list[Estimator], tracks: 
             "time_within_2pct_of_final_s": _settle(track, final),
             "time_within_2pct_of_offline_s": _settle(track, offline.inertia_kg_m2),
             "vs_offline_pct": _pct(final, offline.inertia_kg_m2),
+            **({"vs_offline_iv_pct": _pct(final, offline_iv.inertia_kg_m2)} if offline_iv is not None else {}),
             "vs_references_pct": {k: _pct(final, r["inertia_kg_m2"]) for k, r in refs.items()},
         }
+        inner = getattr(est, "inner", est)  # behind its guard
+        com_fn = getattr(inner, "com_m", None)
+        com = com_fn() if com_fn is not None else None
+        if com is not None:
+            entry["com_m"] = [float(v) for v in np.asarray(com, dtype=float).reshape(-1, 3)[0]]
+        if getattr(inner, "cusum_threshold", None) is not None:  # the change test's alarms, s since the replay's start
+            entry["alarms_s"] = [float(t) for t in inner.alarm_times_s()[0]]
         diag = est.diagnostics() if hasattr(est, "diagnostics") else {}
         if isinstance(diag, dict) and "regression_points" in diag:
             entry["regression_points"] = int(np.asarray(diag["regression_points"]).reshape(-1)[0])
@@ -495,6 +573,8 @@ def build_summary(replay: Replay, scenario: Any, ests: list[Estimator], tracks: 
         "estimators": per_est,
         "offline_fit": _fit_entry(offline, refs),
         "offline_fit_per_interval": _fit_entry(per_interval, refs),
+        **({"offline_fit_iv": {**_fit_entry(offline_iv, refs), "instrument_shift_periods": RECOMMENDED_SHIFT}}
+           if offline_iv is not None else {}),
         "excitation": {
             "predicted_std_pct": [float(v) for v in exc.predicted_std_pct],
             "information_min_eigenvalue": exc.min_eigenvalue,
@@ -568,10 +648,27 @@ def format_table(summary: dict[str, Any]) -> str:
     per = summary["offline_fit_per_interval"]
     lines.append(row("offline (per interval)", per["inertia_kg_m2"], _pct(per["inertia_kg_m2"], off["inertia_kg_m2"]),
                      per["vs_references_pct"]))
+    off_iv = summary.get("offline_fit_iv")
+    if off_iv is not None:
+        lines.append(row(f"offline IV ({off_iv['window_s'] * 1e3:g} ms)", off_iv["inertia_kg_m2"],
+                         _pct(off_iv["inertia_kg_m2"], off["inertia_kg_m2"]), off_iv["vs_references_pct"]))
     for name, e in summary["estimators"].items():
         lines.append(row(name, e["final_kg_m2"], e["vs_offline_pct"], e["vs_references_pct"]))
     for k, r in refs.items():
         lines.append(f"{k:<24}" + "".join(_fmt(v, ">11.4e") for v in r["inertia_kg_m2"]))
+    for name, e in summary["estimators"].items():
+        if e.get("vs_offline_iv_pct") is not None and name == summary.get("recommended_estimator"):
+            lines.append(f"{name} vs offline IV (the same form offline): "
+                         + "/".join(_fmt(v, "+.2f") for v in e["vs_offline_iv_pct"]) + " %")
+    for name, e in summary["estimators"].items():
+        if e.get("alarms_s"):
+            lines.append(f"{name}: the change test alarmed at " + ", ".join(f"{t:.2f}" for t in e["alarms_s"])
+                         + " s of the replay; its estimate is that of the data since the last alarm")
+    coms = [(f"offline ({off['window_s'] * 1e3:g} ms)", off.get("com_m"))]
+    coms += [(name, e.get("com_m")) for name, e in summary["estimators"].items() if e.get("com_m") is not None]
+    if any(c is not None for _, c in coms):
+        lines.append("CoM (rx, ry) mm: " + "; ".join(f"{label} " + "/".join(_fmt(None if v is None else 1e3 * v, "+.2f")
+                                                                            for v in c[:2]) for label, c in coms if c is not None))
     ex = summary["excitation"]
     lines.append("excitation: predicted std " + ", ".join(f"I{a} {_fmt(s, '.3g')} %" for a, s in zip(analysis.AXES, ex["predicted_std_pct"]))
                  + f" (identified below {ex['max_std_pct']:g} %)")

@@ -351,8 +351,6 @@ class Flight:
         final_error = float(np.linalg.norm(self.trajectory(data.time).pos_m - data.qpos[q0:q0 + 3]))
         if io is not None and io.applied[0]:  # the truth at the end, read back from the edited model
             self.vehicle.truth = io.plant.truth(0)
-        if io is not None and io.applied[0]:  # the truth at the end, read back from the edited model
-            self.vehicle.truth = io.plant.truth(0)
         return FlightResult(
             scenario=self.scenario,
             vehicle=self.vehicle,
