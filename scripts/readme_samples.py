@@ -94,7 +94,7 @@ def samples(root: Path) -> dict[str, str]:
     got["bench"] = _run(["bench", "identify", "payload-drop", "--duration", "2", "--rounds", "3",
                          "--json", str(root / "bench.json")], root)
     # The README's Real flights section and docs/real-flights.md (about 30 s: 35 s of log, sim vs real).
-    got["real-flights"] = _run(["identify-log", "log15_55_90", "--estimators", "rls", "--out", str(root / "log15")], root)
+    got["real-flights"] = _run(["identify-log", "log15_55_90", "--out", str(root / "log15")], root)
     return got
 
 

@@ -296,7 +296,8 @@ def test_update_cost_of_the_recommended_configuration():
                                 (tau[k, :, 0], tau[k, :, 1], tau[k, :, 2]), np.zeros(n, dtype=bool),
                                 np.full(n, 3.0)), n, sig[k])
     cost = {}
-    configs = {"iv": {}, "recommended": dict(com=True, ci_hac=True, tau_motor_s=0.02, cusum_threshold=CUSUM_THRESHOLD)}
+    configs = {"iv": {}, "recommended": dict(com=True, ci_hac=True, tau_motor_s=0.02, cusum_threshold=CUSUM_THRESHOLD,
+                                             instrument_shift_periods=1)}
     for name, kw in configs.items():
         est = IVEstimator(**kw)
         upd, ans = type(est).update_kernel, type(est).answer_kernel
