@@ -11,9 +11,15 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parent.parent
 
 
+# Slow (about 90 s, most of it numba compiling every kernel again: its cache is keyed by the
+# source files' paths, and the unpacked wheel's are new), so out of the default run; `pytest -m
+# slow` runs it, and the README's fresh-clone commands exercise the editable install every time.
+@pytest.mark.slow
 def test_wheel_runs_a_shipped_scenario_by_name_from_outside_the_repository(tmp_path):
     wheels = tmp_path / "wheels"
     subprocess.run([sys.executable, "-m", "pip", "wheel", str(REPO), "--no-deps", "--no-build-isolation", "-q",

@@ -124,15 +124,15 @@ COMMANDS: dict[str, object] = {
     "quadadapt sweep sweeps/inertia-1000.yaml --workers 2":
         "the same 1,000 flights on a local Dask cluster; tests/test_sweep.py checks that Dask gives the local "
         "run's results",
-    "quadadapt identify-log log15_55_90 --estimators rls --out runs/log15":
-        "identify-log log15_55_90 --estimators rls --segment 55:58 --out runs/log15",
+    "quadadapt identify-log log15_55_90 --out runs/log15":
+        "identify-log log15_55_90 --segment 55:58 --out runs/log15",
     "quadadapt identify-log log16_45_49 --segment 45:47 --out runs/log16-yaw": None,
-    "quadadapt identify-log log10_35_65 --estimators rls --out runs/log10":
-        "identify-log log10_35_65 --estimators rls --segment 35:37 --out runs/log10",
-    "quadadapt identify-log log16_32_38 --estimators rls --out runs/log16a":
-        "identify-log log16_32_38 --estimators rls --segment 32:34 --out runs/log16a",
-    "quadadapt identify-log log16_45_49 --estimators rls --out runs/log16b":
-        "identify-log log16_45_49 --estimators rls --segment 45:47 --out runs/log16b",
+    "quadadapt identify-log log10_35_65 --out runs/log10":
+        "identify-log log10_35_65 --segment 35:37 --out runs/log10",
+    "quadadapt identify-log log16_32_38 --out runs/log16a":
+        "identify-log log16_32_38 --segment 32:34 --out runs/log16a",
+    "quadadapt identify-log log16_45_49 --out runs/log16b":
+        "identify-log log16_45_49 --segment 45:47 --out runs/log16b",
     "quadadapt schema > scenario.schema.json": None,
     "quadadapt schema --sweep > sweep.schema.json": None,
 }

@@ -48,3 +48,32 @@ def test_the_template_kernels_track_a_constant_torque():
         est.update(RateSignals(k * dt, tuple(nu), zero, zero, zero, zero, zero, tuple(tau), False), dt)
         nu = nu + tau / inertia * dt
     np.testing.assert_allclose(est.inertia_kg_m2, inertia, rtol=1e-3)
+
+
+_FLY_TEMPLATE = """
+import sys
+sys.path.insert(0, "tests")
+from test_stage_template import TEMPLATE
+from test_sim import _scenario
+from quadadapt.sim.flight import Flight
+scenario = _scenario(estimators=[{"type": "custom", "name": "grad", "class_path": f"{TEMPLATE}:Gradient",
+                                  "params": {"gamma_1_s": 1e-3}}], simulation={"duration_s": 0.05})
+result = Flight(scenario).run()
+assert "failed" not in result.estimators["grad"], result.estimators["grad"]
+print("ok")
+"""
+
+
+def test_the_template_flies_again_in_a_new_process_from_the_kernel_cache():
+    """A second process loads the user's kernels from numba's on-disk cache, which names their
+    module: the name must not depend on the process (hash() of a str is salted per process; two
+    seeds stand for two runs)."""
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    for seed in ("1", "2"):
+        done = subprocess.run([sys.executable, "-c", _FLY_TEMPLATE], cwd=root, capture_output=True, text=True,
+                              env={**os.environ, "PYTHONHASHSEED": seed}, timeout=600)
+        assert done.returncode == 0 and done.stdout.strip().endswith("ok"), done.stderr[-2000:]

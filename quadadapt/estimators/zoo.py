@@ -43,6 +43,7 @@ def load_estimator_class(class_path: str, label: str | None = None) -> type:
     Whatever the module raises at import (``SystemExit`` and a self-raised ``KeyboardInterrupt``
     included; a genuine Ctrl-C passes) is a :class:`~quadadapt.estimators.guard.EstimatorError`,
     one line beginning with ``label`` (default: the class path)."""
+    import hashlib
     import importlib
     import importlib.util
     import sys
@@ -56,7 +57,10 @@ def load_estimator_class(class_path: str, label: str | None = None) -> type:
     def load():
         if module_name.endswith(".py"):
             path = Path(module_name).resolve()
-            key = f"quadadapt_user_{abs(hash(str(path)))}"
+            # A name stable across processes (hash() of a str is salted per process): numba's
+            # on-disk cache of a user's stage-form kernels records their module by name and
+            # imports it again when a later run loads them.
+            key = f"quadadapt_user_{hashlib.sha256(str(path).encode()).hexdigest()[:16]}"
             module = sys.modules.get(key)
             if module is None:
                 spec = importlib.util.spec_from_file_location(key, path)
