@@ -195,6 +195,32 @@ def test_a_false_alarm_of_the_pre_check_resumes(monkeypatch):
     _same(*_both(scenario))
 
 
+def test_a_false_alarm_of_the_batch_pre_check_resumes(monkeypatch):
+    """The batch's compiled pre-check (driver.suspects_batch) flagging every flight every period:
+    the exact test (sim/monitor.py) says no each time, and the batch gives the Python batch's
+    numbers; a runaway flight beside them still ends where it does alone."""
+    _kernels_or_skip()
+    from quadadapt.sim.compiled import many
+
+    sim = {"duration_s": 1.0, "max_tilt_deg": 180.0, "max_position_error_m": 0.3}
+    calm = _scenario(rotors={"mode": "limited"}, simulation=sim)
+    runaway = _scenario(rotors={"mode": "limited"}, simulation=sim,
+                        trajectory={"amplitude_m": [2.0, 0.0, 0.0], "frequency_hz": [1.0, 0.0, 0.0]})
+    original = many.build
+
+    def flag_everything(*args):
+        plan = original(*args)
+        plan.lim[D.L_COS_TILT] = 2.0
+        return plan
+
+    monkeypatch.setattr(many, "build", flag_everything)
+    batch_py = BatchFlight([calm, runaway], full_log=True, path="python").run()
+    batch_c = BatchFlight([calm, runaway], full_log=True, path="compiled").run()
+    assert batch_c[0].diverged_reason is None and batch_c[1].diverged_reason is not None
+    for a, b in zip(batch_py, batch_c):
+        _same(a, b)
+
+
 def test_a_shadow_that_turns_non_finite_fails_the_same_way_on_both_paths():
     """A composite shadow with a huge gain blows up: failed at the same update, with the same
     one-line reason, on both paths; the flight flies on."""

@@ -320,6 +320,20 @@ def suspect(qpos, qvel, warn, idx, lim, ref_pos):
 
 
 @kernel
+def suspects_batch(qpos, qvel, warn, idx, lim, ref_pos, active, out):
+    """:func:`suspect` for every active flight of a batch (row i of qpos, qvel, warn (the
+    warning numbers), ref_pos (N, 3)) into ``out`` (N,) bool; returns how many are suspect. The
+    batch's pre-check, in place of numpy's temporaries each period (sim/monitor.py judges them)."""
+    count = 0
+    for i in range(qpos.shape[0]):
+        flag = active[i] and suspect(qpos[i], qvel[i], warn[i], idx, lim, ref_pos[i])
+        out[i] = flag
+        if flag:
+            count += 1
+    return count
+
+
+@kernel
 def fly_periods(k0, nper, nstep, h, times, refs, fa, maddr, daddr, qpos, qvel, act, ctrl, xfrc, sensordata, warn, idx,
                 lim, law_state, law_params, step, sens_args, truth, meas, wind_args, wind, delay_buf, delay_head, kinds,
                 est_states, est_params, answers, sig, active, failed_at, failed_values, values, true_values,

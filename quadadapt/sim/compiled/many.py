@@ -50,6 +50,9 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
     ref_t = np.full(block + 1, np.nan)
     ref_row = np.zeros((n, 10))
     tvec = np.zeros(n)
+    flagged = np.zeros(n, dtype=bool)
+    warn_numbers = b.warning[:, :, 0]  # a view of the batch's live counters
+    args = plan.period_args()[2:]  # the same arrays every period (refilled in place)
     with np.errstate(all="ignore"):
         for k in range(bf.n_updates):
             ids = np.flatnonzero(active)
@@ -70,32 +73,35 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
             ref_row[:] = refs[traj_index, j]
             tvec[:] = clock
             plan.fault[:] = 0
-            status = D.period(k, tvec, qpos, qvel, act, ctrl, xfrc, sensordata, plan.idx, plan.lim, ref_row,
-                              *plan.period_args()[2:])
+            status = D.period(k, tvec, qpos, qvel, act, ctrl, xfrc, sensordata, plan.idx, plan.lim, ref_row, *args)
             if status != D.OK:
                 for i in np.flatnonzero(plan.fault):
                     bf.faults[i] = _fault(bf, plan, int(i), t)
                     reasons[i], at[i] = bf.faults[i].reason, t
+                ids = np.flatnonzero(active)  # a fault ends its flight
             if k % decimation == 0:
                 rec.log_row(plan.values[:, plan.col_src], active)
-            ids = np.flatnonzero(active)
             if len(ids) == 0:
                 break
             updates[ids] += 1
-            b.step(ids, nstep=steps)
+            b.step(None if len(ids) == n else ids, nstep=steps)  # None: all, without validating ids
             t_end = float(clock[ids[0]])
             ref_end = np.stack([refs[traj_index[i], j + 1, 0:3] if ref_t[j + 1] == t_end else
                                 unique[traj_index[i]](t_end).pos_m for i in range(n)]) \
                 if len(unique) > 1 else np.broadcast_to(refs[0, j + 1, 0:3] if ref_t[j + 1] == t_end
                                                         else unique[0](t_end).pos_m, (n, 3))
-            root_q, root_v = qpos[:, q0:q0 + 7], qvel[:, v0:v0 + 6]
-            bad, bad_ctrl = b.warning[:, bad_qacc, 0] > 0, b.warning[:, bad_ctrl_w, 0] > 0
-            suspect, err, rate, finite = suspects(sim, ref_end, root_q, root_v, bad, bad_ctrl)
-            for i in np.flatnonzero(active & suspect):
-                reason = divergence_reason(sim, float(err[i]), float(rate[i]), root_q[i, 3:7], bool(finite[i]),
-                                           bool(bad[i]), bool(bad_ctrl[i]))
-                if reason is not None:
-                    reasons[i], at[i], active[i] = reason, t_end, False
+            # The compiled pre-check (conservative), then the exact test on the flights it flags,
+            # with the numbers the numpy pre-check gives (sim/monitor.py; per row, so the same).
+            if D.suspects_batch(qpos, qvel, warn_numbers, plan.idx, plan.lim, ref_end, active, flagged):
+                sel = np.flatnonzero(flagged)
+                root_q, root_v = qpos[sel, q0:q0 + 7], qvel[sel, v0:v0 + 6]
+                bad, bad_ctrl = b.warning[sel, bad_qacc, 0] > 0, b.warning[sel, bad_ctrl_w, 0] > 0
+                _, err, rate, finite = suspects(sim, np.asarray(ref_end)[sel], root_q, root_v, bad, bad_ctrl)
+                for m, i in enumerate(sel):
+                    reason = divergence_reason(sim, float(err[m]), float(rate[m]), root_q[m, 3:7], bool(finite[m]),
+                                               bool(bad[m]), bool(bad_ctrl[m]))
+                    if reason is not None:
+                        reasons[i], at[i], active[i] = reason, t_end, False
             if progress is not None and k % 100 == 0:
                 progress(k)
     _write_back(bf, plan)
