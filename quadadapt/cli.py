@@ -572,7 +572,7 @@ def build_parser() -> argparse.ArgumentParser:
     # identify-log: a real flight log through the estimators (the work: quadadapt/results/identify_log.py)
     identify_log = sub.add_parser("identify-log", help="identify the inertia from a recorded flight log (Crazyflie uSD, "
                                                        "CSV or Parquet) with the estimators and the offline fit")
-    identify_log.add_argument("log", metavar="LOG", help="log file (Crazyflie uSD, or a CSV/Parquet table: see docs/real-flights.md), "
+    identify_log.add_argument("log", metavar="LOG", help="log file (Crazyflie uSD, PX4 ULog, or a CSV/Parquet table: see docs/real-flights.md), "
                                                          "or a shipped Crazyflie segment (log10_35_65, log15_55_90, log16_32_38, log16_45_49)")
     identify_log.add_argument("--vehicle", default="crazyflie2", help="vehicle whose models/<vehicle>/params.yaml gives the "
                                                                       "thrust curve, rotor geometry and motor lag (default: crazyflie2)")

@@ -454,3 +454,41 @@ def test_the_com_is_estimated_on_a_real_log_and_agrees_with_the_offline_fit():
     rec = np.array(s["estimators"][il.RECOMMENDED]["com_m"][:2])
     off = np.array(s["offline_fit"]["com_m"][:2])
     assert abs(rec[0]) > 2e-4 and np.all(np.abs(rec - off) < 5e-5), (rec, off)
+
+
+# ---------------------------------------------------------------------------- PX4 ULog
+def test_a_ulog_gives_the_csv_logs_answer(flight, csv_path, tmp_path):
+    """The simulated flight written as a PX4 ULog (rates in FRD, float32; the motor commands at
+    250 Hz, held between records) reads back through pyulog into the same log and the same
+    identification as the CSV of the same flight, within float32's rounding."""
+    pytest.importorskip("pyulog")
+    from quadadapt.logs.ulog import write_ulog
+
+    t, omega, u = flight
+    path = tmp_path / "sim.ulg"
+    every = 4  # motors at a quarter of the rate topic's rate, as PX4 often logs them
+    write_ulog(path, t, omega, t[::every], u[::every])
+    log = read_log(path, VEHICLE)
+    assert log.rotor_kind == "command" and len(log) == len(t)
+    np.testing.assert_allclose(log.gyro_rad_s, omega, rtol=1e-6, atol=1e-6)  # FRD back to FLU
+    np.testing.assert_array_equal(log.rotor, u[::every][np.arange(len(t)) // every].astype(np.float32))
+    np.testing.assert_allclose(log.time_s, np.round(t * 1e6) * 1e-6)
+    s = il.identify(log, VEHICLE, estimators="rls", sim_vs_real=False).summary
+    held = il.identify(FlightLog("held", log.time_s, omega, log.rotor), VEHICLE, estimators="rls",
+                       sim_vs_real=False).summary
+    np.testing.assert_allclose(s["estimators"]["rls"]["final_kg_m2"], held["estimators"]["rls"]["final_kg_m2"], rtol=1e-4)
+
+
+def test_a_bad_ulog_is_one_line(tmp_path, flight):
+    pytest.importorskip("pyulog")
+    from quadadapt.logs.ulog import write_ulog
+
+    t, omega, u = flight
+    slow = tmp_path / "slow.ulg"
+    write_ulog(slow, t[::40], omega[::40], t[::40], u[::40])  # ~25 Hz
+    with pytest.raises(LogInputError, match="logged at .* Hz; the estimators need at least 100 Hz"):
+        read_log(slow, VEHICLE)
+    broken = tmp_path / "broken.ulg"
+    broken.write_bytes(b"ULog\x01\x12\x35\x01" + b"\xff" * 40)
+    with pytest.raises(LogInputError, match="LOG .*broken.ulg"):
+        read_log(broken, VEHICLE)

@@ -130,6 +130,7 @@ Parameters, one float64 row per flight (RLS_P columns):
     PR_CUSUM_H     20     the change test's threshold h (NaN: no test)
     PR_CUSUM_NU    21     its drift ν (in std of the normalised residual)
     PR_CUSUM_WARMUP 22    its warm-up W, points
+    PR_SHIFT       23     the IV's instrument_shift_periods s (0: the earlier window's head; iv.py)
     (offsets as of REG_P = 9)
 
 Kernels (KernelEstimator's uniform signatures; sig rows are base.py's SIG_* layout):

@@ -279,7 +279,7 @@ def _from_parquet(path: Path) -> FlightLog:
 def read_log(path: str | Path, vehicle: LogVehicle) -> FlightLog:
     """Read a log by its content: a Crazyflie uSD log (first byte 0xBC), a Parquet file (magic
     ``PAR1``) or a CSV table. A missing, empty, foreign or malformed file is a LogInputError
-    naming ``LOG``. PX4 ULog is recognised and refused (not supported)."""
+    naming ``LOG``. A PX4 ULog (magic ``ULog``) is read with pyulog (:mod:`.ulog`)."""
     p = Path(path)
     if not p.exists():
         raise LogInputError(f"LOG {path}: no such file")
@@ -300,8 +300,9 @@ def read_log(path: str | Path, vehicle: LogVehicle) -> FlightLog:
     if head[:4] == b"PAR1":
         return _from_parquet(p)
     if head[:4] == b"ULog":
-        raise LogInputError(f"LOG {path}: a PX4 ULog; not supported (convert its vehicle_angular_velocity and "
-                            "actuator_motors topics to the CSV format of docs/real-flights.md)")
+        from .ulog import read_ulog
+
+        return read_ulog(p)
     if b"\0" in head:
         raise LogInputError(f"LOG {path}: not a Crazyflie uSD log, a CSV or a Parquet table")
     return _from_csv(p)
