@@ -38,8 +38,8 @@ description: >
   seven conditions (ideal rotors; limited rotors with 20 ms lag; plus a 1 cm CoM offset; plus a
   realistic IMU and mocap; plus gusty wind; plus a payload drop at 1.5 s; real-vehicle: all of
   these at once, the CoM 1 cm off in x and y), 10 seeds each (seed, initial body-rate kick and
-  sensor noise vary), 10 s flights; rls, iv and composite also fly every case and seed in the
-  control role, scored for tracking against fixed-true.
+  sensor noise vary), 10 s flights; the recommended preset, rls, iv and composite also fly every
+  case and seed in the control role, scored for tracking against fixed-true.
 base:
   vehicle:
     perturbation: {inertia_scale: [1.4, 1.3, 0.7]}
@@ -136,7 +136,7 @@ estimators:
 first: recommended
 # Flown again with the estimator in the control role (each case and seed; the entry of that name
 # above, alone on the flight), scored for position and rate-error RMS against fixed-true.
-control_role: [rls, iv, composite]
+control_role: [recommended, rls, iv, composite]
 baseline: fixed-true
 # --quick: 2 seeds of 2 s; real-vehicle keeps one seed
 quick: {seeds: 2, duration_s: 2, seeds_per_condition: {real-vehicle: 1}}

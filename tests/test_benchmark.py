@@ -281,7 +281,7 @@ def test_the_standard_suite_quick_end_to_end(tmp_path):
 
 STANDARD_CONDITIONS = ("ideal", "lag20", "com-offset", "realistic-imu", "gusty", "payload-drop", "real-vehicle")
 STANDARD_PATHS = ("lissajous", "figure8", "excitation", "hover", "circle")
-STANDARD_CONTROL_ROLE = ["rls", "iv", "composite"]
+STANDARD_CONTROL_ROLE = ["recommended", "rls", "iv", "composite"]
 
 
 def check_standard_quick(out, printed: str) -> None:
@@ -373,13 +373,13 @@ def test_control_role_flights_per_estimator_case_and_seed():
 
     suite = load_suite(None, quick=True)
     assert suite.control_role == STANDARD_CONTROL_ROLE
-    entries = {e["type"]: e for e in suite.estimators}
+    entries = {e.get("name", e["type"]): e for e in suite.estimators}
     for path in STANDARD_PATHS:
         for cond in STANDARD_CONDITIONS:
             case = f"{path}/{cond}"
             for seed in ([0] if cond == "real-vehicle" else [0, 1]):
                 at = [f for f in suite.flights if f["case"] == case and f["seed"] == seed]
-                assert sorted(f["kind"] for f in at) == ["baseline", "control", "control", "control", "flight"]
+                assert sorted(f["kind"] for f in at) == ["baseline", *["control"] * len(STANDARD_CONTROL_ROLE), "flight"]
                 for name in STANDARD_CONTROL_ROLE:
                     (f,) = [f for f in at if f["kind"] == "control" and f["estimator"] == name]
                     assert f["raw"]["controller"]["estimator"] == name and f["raw"]["controller"]["variant"] == "adaptive"
@@ -600,9 +600,14 @@ def test_the_default_base_resolves_to_the_flights_recorded_before_any_base(quick
 
     recorded = json.loads(RECORDED.read_text())["quick" if quick else "full"]
     suite = load_suite(None, quick=quick)
-    assert len(suite.flights) == recorded["flights"]
-    assert _digest([{k: v for k, v in f.items() if k != "raw"} for f in suite.flights]) == recorded["meta_sha256"]
-    assert _digest([_as_recorded(to_plain(parse_scenario(f["raw"]))) for f in suite.flights]) == recorded["parsed_sha256"]
+    # The recommended preset's control-role flights came after the recording too: one more per
+    # case and seed, left out here (the others must be the recorded ones, in order).
+    added = [f for f in suite.flights if f["kind"] == "control" and f["estimator"] in _ADDED_ESTIMATORS]
+    flights = [f for f in suite.flights if not (f["kind"] == "control" and f["estimator"] in _ADDED_ESTIMATORS)]
+    assert len(added) == len([f for f in suite.flights if f["kind"] == "baseline"])
+    assert len(flights) == recorded["flights"]
+    assert _digest([{k: v for k, v in f.items() if k != "raw"} for f in flights]) == recorded["meta_sha256"]
+    assert _digest([_as_recorded(to_plain(parse_scenario(f["raw"]))) for f in flights]) == recorded["parsed_sha256"]
     assert suite.resolved["resolved"]["scale"] == {"reference": "quadrotor", "mass": 1.0, "length": 1.0, "torque": 1.0,
                                                    "paths": 1.0}
 
@@ -620,7 +625,7 @@ def test_base_by_name_and_by_file_flies_the_crazyflie():
     by_name = load_suite(None, quick=True, base="crazyflie-identify")
     by_file = load_suite(None, quick=True, base=str(shipped_scenarios()["crazyflie-identify"]))
     assert [f["raw"] for f in by_name.flights] == [f["raw"] for f in by_file.flights]
-    assert len(by_name.flights) == 325
+    assert len(by_name.flights) == 390
     assert by_name.resolved["resolved"]["base"] == "crazyflie-identify"  # suite.yaml says which base flew
     flight = _case(by_name, "lissajous/ideal")
     assert flight["vehicle"]["model"] == "crazyflie2"

@@ -96,7 +96,7 @@ def test_a_signal_ends_a_flight_cleanly_and_marks_it_interrupted(tmp_path, sig, 
     deadline = time.time() + 60
     while time.time() < deadline and not any(p.name.startswith(".run.partial") for p in tmp_path.iterdir()):
         time.sleep(0.05)
-    time.sleep(1.0)  # well inside the flight
+    time.sleep(3.0)  # well inside the flight (300 s of flight take ~10 s; 1 s was not always past the first step on a loaded machine)
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == code, stderr
