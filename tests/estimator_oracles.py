@@ -90,6 +90,26 @@ def _rhs(i_mat, i_inv, nu, tau):
     return (tau - gyro) @ i_inv.T
 
 
+def diag_rhs(diag: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """ν̇ of N bodies (nu, tau (N, 3)) with the diagonal inertia ``diag`` (3,): Euler's
+    equations I·ν̇ = τ − ν × (I·ν), written out per component."""
+    inu = nu * diag
+    gyro = np.empty_like(nu)
+    gyro[:, 0] = nu[:, 1] * inu[:, 2] - nu[:, 2] * inu[:, 1]
+    gyro[:, 1] = nu[:, 2] * inu[:, 0] - nu[:, 0] * inu[:, 2]
+    gyro[:, 2] = nu[:, 0] * inu[:, 1] - nu[:, 1] * inu[:, 0]
+    return (tau - gyro) / diag
+
+
+def rk4_diag(diag: np.ndarray, nu: np.ndarray, tau: np.ndarray, h: float) -> np.ndarray:
+    """One RK4 step of :func:`diag_rhs` over h s, the torque held."""
+    k1 = diag_rhs(diag, nu, tau)
+    k2 = diag_rhs(diag, nu + 0.5 * h * k1, tau)
+    k3 = diag_rhs(diag, nu + 0.5 * h * k2, tau)
+    k4 = diag_rhs(diag, nu + h * k3, tau)
+    return nu + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def simulate(
     i_mat: np.ndarray,
     dt_s: float = 0.005,

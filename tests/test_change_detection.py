@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from estimator_oracles import rk4_diag
 from quadadapt.estimators.base import RateSignals, w1_from_inertia
 from quadadapt.estimators.iv import IVEstimator
 from quadadapt.estimators.rls import CUSUM_THRESHOLD, RLSEstimator
@@ -23,15 +24,6 @@ START = np.array([0.0069, 0.0069, 0.0129])  # the starting guess
 DT_S = 0.005
 STEP_S = 4.0
 _FREQ_HZ = np.array([[0.7, 1.9], [0.9, 2.3], [0.5, 1.3]])
-
-
-def _rhs(diag: np.ndarray, nu: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    inu = nu * diag
-    gyro = np.empty_like(nu)
-    gyro[:, 0] = nu[:, 1] * inu[:, 2] - nu[:, 2] * inu[:, 1]
-    gyro[:, 1] = nu[:, 2] * inu[:, 0] - nu[:, 0] * inu[:, 2]
-    gyro[:, 2] = nu[:, 0] * inu[:, 1] - nu[:, 1] * inu[:, 0]
-    return (tau - gyro) / diag
 
 
 def simulate(n: int, duration_s: float, seed: int, step_s: float | None = STEP_S, noise_nm: float = 0.0,
@@ -53,11 +45,7 @@ def simulate(n: int, duration_s: float, seed: int, step_s: float | None = STEP_S
         err = noise_nm * rng.standard_normal((n, 3)) if noise_nm else 0.0
         out_nu[k], out_tau[k] = nu, cmd + err
         for _ in range(substeps):
-            k1 = _rhs(diag, nu, cmd)
-            k2 = _rhs(diag, nu + 0.5 * h * k1, cmd)
-            k3 = _rhs(diag, nu + 0.5 * h * k2, cmd)
-            k4 = _rhs(diag, nu + h * k3, cmd)
-            nu = nu + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+            nu = rk4_diag(diag, nu, cmd, h)
     return out_nu, out_tau
 
 

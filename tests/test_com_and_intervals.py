@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from estimator_oracles import rk4_diag
 from quadadapt.estimators.base import RateSignals, w1_from_inertia
 from quadadapt.estimators.iv import IVEstimator
 from quadadapt.estimators.rls import RLSEstimator
@@ -24,15 +25,6 @@ COM_M = np.array([0.010, -0.006])  # rx, ry: the CoM 1 cm forward, 6 mm to the r
 DT_S = 0.005
 WINDOW_PERIODS = 10  # the estimators' default window_s = 0.05 s at DT_S
 _FREQ_HZ = np.array([[0.7, 1.9], [0.9, 2.3], [0.5, 1.3]])
-
-
-def _rhs(nu: np.ndarray, tau: np.ndarray) -> np.ndarray:
-    inu = nu * TRUE_DIAG
-    gyro = np.empty_like(nu)
-    gyro[:, 0] = nu[:, 1] * inu[:, 2] - nu[:, 2] * inu[:, 1]
-    gyro[:, 1] = nu[:, 2] * inu[:, 0] - nu[:, 0] * inu[:, 2]
-    gyro[:, 2] = nu[:, 0] * inu[:, 1] - nu[:, 1] * inu[:, 0]
-    return (tau - gyro) / TRUE_DIAG
 
 
 def simulate(n: int, duration_s: float, seed: int, com_m=COM_M, noise_nm: float = 0.0, ar1: float | None = None,
@@ -67,11 +59,7 @@ def simulate(n: int, duration_s: float, seed: int, com_m=COM_M, noise_nm: float 
         ext[:, 0] += -ry * thrust  # (−r) × (0, 0, T)
         ext[:, 1] += rx * thrust
         for _ in range(substeps):
-            k1 = _rhs(nu, ext)
-            k2 = _rhs(nu + 0.5 * h * k1, ext)
-            k3 = _rhs(nu + 0.5 * h * k2, ext)
-            k4 = _rhs(nu + h * k3, ext)
-            nu = nu + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
+            nu = rk4_diag(TRUE_DIAG, nu, ext, h)
     return out_nu, out_tau, out_t
 
 

@@ -130,18 +130,25 @@ def test_realism_and_the_zoo_in_both_roles_give_the_python_numbers(realism, cont
     _same(*_both(_scenario(**raw)))
 
 
-@pytest.mark.parametrize("cfg", CONFIGURATIONS[::4], ids=lambda c: "-".join(str(v) for v in c.values()))
-def test_compiled_batch_gives_the_python_batch_and_the_single_flight_numbers(cfg):
-    """Two different flights (gains, seeds) in one mujoco.batch: compiled = Python batch = each
-    flight alone, bit for bit."""
-    _kernels_or_skip()
-    scenarios = [_config_scenario(cfg), _config_scenario(cfg, seed=5, controller={"alpha": 25.0})]
+def _batches_same(scenarios: list) -> list:
+    """Fly ``scenarios`` as one batch on both paths (the compiled one must take it) and require
+    every flight's numbers equal; returns the compiled batch's results."""
     python = BatchFlight(scenarios, full_log=True, path="python").run()
     batch = BatchFlight(scenarios, full_log=True, path="compiled")
     fast = batch.run()
     assert batch.path == "compiled"
     for a, b in zip(python, fast):
         _same(a, b)
+    return fast
+
+
+@pytest.mark.parametrize("cfg", CONFIGURATIONS[::4], ids=lambda c: "-".join(str(v) for v in c.values()))
+def test_compiled_batch_gives_the_python_batch_and_the_single_flight_numbers(cfg):
+    """Two different flights (gains, seeds) in one mujoco.batch: compiled = Python batch = each
+    flight alone, bit for bit."""
+    _kernels_or_skip()
+    scenarios = [_config_scenario(cfg), _config_scenario(cfg, seed=5, controller={"alpha": 25.0})]
+    fast = _batches_same(scenarios)
     _same(Flight(scenarios[0], path="python").run(), fast[0])
 
 
@@ -150,13 +157,7 @@ def test_a_realistic_batch_with_the_zoo_gives_the_python_numbers(realism):
     _kernels_or_skip()
     raw = {"estimators": ZOO[:6], "rotors": {"mode": "limited", "tau_m_s": 0.02}, "simulation": {"duration_s": 0.25},
            **REALISM[realism]}
-    scenarios = [_scenario(**raw), _scenario(**{**raw, "seed": 3, "controller": {"alpha": 25.0}})]
-    python = BatchFlight(scenarios, full_log=True, path="python").run()
-    batch = BatchFlight(scenarios, full_log=True, path="compiled")
-    fast = batch.run()
-    assert batch.path == "compiled"
-    for a, b in zip(python, fast):
-        _same(a, b)
+    _batches_same([_scenario(**raw), _scenario(**{**raw, "seed": 3, "controller": {"alpha": 25.0}})])
 
 
 def test_divergence_is_found_at_the_same_period_on_both_paths():
@@ -214,11 +215,8 @@ def test_a_false_alarm_of_the_batch_pre_check_resumes(monkeypatch):
         return plan
 
     monkeypatch.setattr(many, "build", flag_everything)
-    batch_py = BatchFlight([calm, runaway], full_log=True, path="python").run()
-    batch_c = BatchFlight([calm, runaway], full_log=True, path="compiled").run()
+    batch_c = _batches_same([calm, runaway])
     assert batch_c[0].diverged_reason is None and batch_c[1].diverged_reason is not None
-    for a, b in zip(batch_py, batch_c):
-        _same(a, b)
 
 
 def test_a_shadow_that_turns_non_finite_fails_the_same_way_on_both_paths():

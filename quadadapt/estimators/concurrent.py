@@ -22,7 +22,7 @@ Caveat: a recorded point is a valid equation only while θ is constant; after a 
 the stack must be cleared (:meth:`ConcurrentLearningEstimator.clear_stack`).
 
 Stage form (:mod:`quadadapt.jit`, KIND_CONCURRENT): ``concurrent_reset``, ``concurrent_update``,
-``concurrent_answer`` (and ``concurrent_clear``, ``concurrent_min_eig``). State row
+the shared ``stage.zoo_answer`` (and ``concurrent_clear``, ``concurrent_min_eig``). State row
 (N, 58 + 30·S, S = stack_size): the shared head of :mod:`.stage` (θ, σ, θ(0), the regression), then
 
     C_FILLED    53      slots in use
@@ -45,7 +45,7 @@ from quadadapt.jit import kernel
 
 from .base import KIND_CONCURRENT
 from .regression import N_PRIMITIVES, PMAX, RP_NPAR, eigvalsh_rows
-from .stage import Q_END, Q_REG, Z_END, Z_SCALE, Z_THETA, ZooKernelEstimator, zoo_answer_row, zoo_point, zoo_reset_row
+from .stage import Q_END, Q_REG, Z_END, Z_SCALE, Z_THETA, ZooKernelEstimator, zoo_answer, zoo_point, zoo_reset_row
 
 C_FILLED, C_SINCE, C_REPLACED = Z_END, Z_END + 1, Z_END + 2
 C_STACK = Z_END + 5
@@ -77,15 +77,21 @@ def concurrent_reset(state: np.ndarray, params: np.ndarray, w1_0: np.ndarray, in
 
 
 @kernel
+def _slot_entry(row: np.ndarray, s: int, j: int, k: int) -> float:
+    """(Φ̃_sᵀΦ̃_s)[j, k] of stack slot s."""
+    base = C_STACK + s * SLOT
+    acc = 0.0
+    for a in range(3):
+        acc += row[base + a * PMAX + j] * row[base + a * PMAX + k]
+    return acc
+
+
+@kernel
 def _slot_info(row: np.ndarray, s: int, p: int, out: np.ndarray) -> None:
     """Φ̃_sᵀΦ̃_s (p, p) of stack slot s into out."""
-    base = C_STACK + s * SLOT
     for j in range(p):
         for k in range(p):
-            acc = 0.0
-            for a in range(3):
-                acc += row[base + a * PMAX + j] * row[base + a * PMAX + k]
-            out[j, k] = acc
+            out[j, k] = _slot_entry(row, s, j, k)
 
 
 @kernel
@@ -95,13 +101,9 @@ def _stack_info(row: np.ndarray, p: int, out: np.ndarray) -> None:
         for k in range(p):
             out[j, k] = 0.0
     for s in range(int(row[C_FILLED])):
-        base = C_STACK + s * SLOT
         for j in range(p):
             for k in range(p):
-                acc = 0.0
-                for a in range(3):
-                    acc += row[base + a * PMAX + j] * row[base + a * PMAX + k]
-                out[j, k] += acc
+                out[j, k] += _slot_entry(row, s, j, k)
 
 
 @kernel
@@ -215,13 +217,6 @@ def concurrent_update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt
 
 
 @kernel
-def concurrent_answer(state: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
-    """W1 (from Î), inertia, products and bias where carried."""
-    for i in range(state.shape[0]):
-        zoo_answer_row(state[i], params[i], out[i], True)
-
-
-@kernel
 def concurrent_min_eig(state: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
     """λ_min of each flight's stack information Σ Φ̃_jᵀΦ̃_j (scaled units, N²·m²) into out (N,)."""
     for i in range(state.shape[0]):
@@ -251,7 +246,7 @@ class ConcurrentLearningEstimator(ZooKernelEstimator):
     P_WIDTH = CONCURRENT_P
     reset_kernel = staticmethod(concurrent_reset)
     update_kernel = staticmethod(concurrent_update)
-    answer_kernel = staticmethod(concurrent_answer)
+    answer_kernel = staticmethod(zoo_answer)
 
     def __init__(
         self,

@@ -30,7 +30,8 @@ integrated exactly over the period with Δ, 𝒴 held (unconditionally stable). 
 monotonically, at rate k·Δ²/(Δ² + δ), when Δ is not square-integrable (the DREM condition, weaker
 than persistent excitation of Φ).
 
-Stage form (:mod:`quadadapt.jit`, KIND_DREM): ``drem_reset``, ``drem_update``, ``drem_answer``.
+Stage form (:mod:`quadadapt.jit`, KIND_DREM): ``drem_reset``, ``drem_update``, and the shared
+``stage.zoo_answer``.
 State row (N, DREM_WIDTH): the shared head of :mod:`.stage` (θ, σ, θ(0), the regression), then
 
     D_OMEGA   53:134   Ω, PMAX × PMAX row-major (the p × p top-left block is used)
@@ -52,7 +53,7 @@ from quadadapt.jit import kernel
 
 from .base import KIND_DREM
 from .regression import N_PRIMITIVES, PMAX, RP_NPAR, eigh_rows
-from .stage import Q_END, Q_REG, Z_END, Z_SCALE, Z_THETA, ZooKernelEstimator, zoo_answer_row, zoo_point, zoo_reset_row
+from .stage import Q_END, Q_REG, Z_END, Z_SCALE, Z_THETA, ZooKernelEstimator, zoo_answer, zoo_point, zoo_reset_row
 
 D_OMEGA = Z_END
 D_YV = D_OMEGA + PMAX * PMAX
@@ -151,13 +152,6 @@ def drem_update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: fl
             drem_step(state[i], params[i], phi_s, y, dt_s)
 
 
-@kernel
-def drem_answer(state: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
-    """W1 (from Î), inertia, products and bias where carried."""
-    for i in range(state.shape[0]):
-        zoo_answer_row(state[i], params[i], out[i], True)
-
-
 class DREMEstimator(ZooKernelEstimator):
     """DREM with a Kreisselmeier (filtered normal equations) extension and adjugate mixing.
 
@@ -178,7 +172,7 @@ class DREMEstimator(ZooKernelEstimator):
     P_WIDTH = DREM_P
     reset_kernel = staticmethod(drem_reset)
     update_kernel = staticmethod(drem_update)
-    answer_kernel = staticmethod(drem_answer)
+    answer_kernel = staticmethod(zoo_answer)
 
     def __init__(
         self,

@@ -158,8 +158,7 @@ import numpy as np
 from quadadapt.jit import kernel
 
 from .base import (ANS_BIAS, ANS_ADAPTING, ANS_CI95, ANS_COM, ANS_COM_CI95, ANS_INERTIA, ANS_PRODUCTS, ANS_W1,
-                   KIND_RLS, KernelEstimator, from_rows)
-from .base import SIG_NU
+                   KIND_RLS, SIG_NU, KernelEstimator, from_rows)
 from .regression import (COM_PRIOR_STD_M, NO_POINT, N_PRIMITIVES, PMAX, POINT_HEAD, REG_P, REG_WIDTH, RP_BIAS,
                          RP_COM, RP_NPAR, RP_PRODUCTS, RS_POINTS, RS_SPAN, ParameterLayout, check_regression,
                          eigh_rows, prior_scale, prior_scale_com, regression_params, regression_reset,

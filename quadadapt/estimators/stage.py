@@ -104,6 +104,14 @@ def zoo_answer_row(row: np.ndarray, prm: np.ndarray, out: np.ndarray, w1_from_th
             out[ANS_BIAS + j] = row[Z_THETA + k + j]
 
 
+@kernel
+def zoo_answer(state: np.ndarray, params: np.ndarray, out: np.ndarray) -> None:
+    """Every flight's answer row with W1 from the inertia (DREM, concurrent learning): W1,
+    inertia, products and bias where carried."""
+    for i in range(state.shape[0]):
+        zoo_answer_row(state[i], params[i], out[i], True)
+
+
 # ---------------------------------------------------------------------------- the Python side
 class ZooKernelEstimator(KernelEstimator):
     """The common Python side: the regression's options and priors packed into the parameter

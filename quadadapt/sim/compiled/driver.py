@@ -28,6 +28,7 @@ from quadadapt.control.law import (STEP_ALPHA_E, STEP_E, STEP_ETA_D, STEP_ETA_D_
                                    STEP_U, STEP_WRENCH, law_update)
 from quadadapt.disturbances.wind import wind_kernel
 from quadadapt.estimators import composite, concurrent, drem, iv, paper, rls
+from quadadapt.estimators.stage import zoo_answer
 from quadadapt.estimators.base import (ANS_ADAPTING, ANS_INERTIA, ANS_W1, KIND_COMPOSITE, KIND_CONCURRENT, KIND_DREM,
                                        KIND_IV, KIND_PAPER, KIND_RLS, SIG_ALPHA_E, SIG_E, SIG_NU, SIG_NU_D,
                                        SIG_NU_D_DOT, SIG_S, SIG_SAT, SIG_T, SIG_TAU, SIG_THRUST)
@@ -96,10 +97,8 @@ def estimator_answer(kind, state, params, out):
         rls.rls_answer(state, params, out)
     elif kind == KIND_IV:
         iv.iv_answer(state, params, out)
-    elif kind == KIND_DREM:
-        drem.drem_answer(state, params, out)
-    elif kind == KIND_CONCURRENT:
-        concurrent.concurrent_answer(state, params, out)
+    elif kind == KIND_DREM or kind == KIND_CONCURRENT:
+        zoo_answer(state, params, out)
     elif kind == KIND_COMPOSITE:
         composite.composite_answer(state, params, out)
 
