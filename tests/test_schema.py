@@ -86,6 +86,7 @@ def test_shipped_scenarios_load_to_the_values_of_the_old_parser(path):
     assert controller.pop("robust") == {"sigma_1_s": 0.0, "e_mod_gain": 0.0, "dead_zone_rad_s": 0.0}
     assert controller.pop("estimator") == "paper" and controller["projection"].pop("consistent") is False
     assert controller.pop("delay_compensation") is None  # off (issue 19)
+    assert controller.pop("trust_gate") == {"enabled": True, "ci95_rel_max": 0.1}  # not used by the paper's law
     assert (plain.pop("actuation"), plain.pop("wind"), plain.pop("events")) == (  # realism (issue 11): none
         {"delay_periods": 0}, {"constant_m_s": [0.0, 0.0, 0.0], "dryden": None, "gusts": []}, [])
     # The vehicle model (issue 20): the Table 1 quadrotor, its yaw coefficient d/b as before.

@@ -17,6 +17,8 @@ from quadadapt.control.mixer import Mixer
 from quadadapt.control.xp import ARRAY, FLOAT
 from quadadapt.disturbances.wind import ConstantWind, DiscreteGust, DrydenTurbulence, WindField
 from quadadapt.estimators.base import Estimator
+from quadadapt.estimators.gate import TrustGate, TrustGateParams
+from quadadapt.estimators.guard import Guarded
 from quadadapt.estimators.paper import PaperLaw, PaperLawParams
 from quadadapt.estimators.zoo import ZOO
 from quadadapt.events import plant as event_plant
@@ -181,6 +183,22 @@ def control_law(scenarios: Sequence[Scenario], xp=FLOAT) -> ControlLaw:
     return ControlLaw(law_gains(scenarios, xp), controller_mixer(scenarios[0]), mass_kg=nominal.mass_kg,
                       drag_kt=nominal.drag_kt_n_s_m, gravity_m_s2=nominal.gravity_m_s2,
                       dt_s=scenarios[0].control_dt_s, xp=xp, delay=delay_compensation(scenarios[0]))
+
+
+def trust_gate(scenarios: Sequence[Scenario], control: Estimator) -> TrustGate | None:
+    """The gate between a control-role estimator other than the paper's law and the control law
+    (estimators/gate.py), or None (the paper's law, or controller.trust_gate.enabled false)."""
+    first = scenarios[0]
+    section = first.controller.trust_gate
+    inner = control.inner if isinstance(control, Guarded) else control
+    if isinstance(inner, PaperLaw) or not section.enabled:
+        return None
+    starts = [s.initial_estimates() for s in scenarios]
+    nominal = [np.array(s.vehicle.nominal.inertia_kg_m2, dtype=float) for s in scenarios]
+    lo = np.stack([n * s.controller.projection.inertia_min_scale for n, s in zip(nominal, scenarios)])
+    hi = np.stack([n * s.controller.projection.inertia_max_scale for n, s in zip(nominal, scenarios)])
+    params = TrustGateParams(enabled=True, ci95_rel_max=section.ci95_rel_max)
+    return TrustGate(len(scenarios), params, np.stack([w for w, _ in starts]), np.stack([i for _, i in starts]), lo, hi)
 
 
 def starting_estimates(scenario: Scenario, truth: GroundTruth) -> tuple[np.ndarray, np.ndarray]:

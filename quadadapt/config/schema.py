@@ -25,6 +25,7 @@ from pydantic import AfterValidator, BeforeValidator, TypeAdapter, ValidationErr
 from quadadapt.estimators.composite import CompositeEstimator
 from quadadapt.estimators.concurrent import ConcurrentLearningEstimator
 from quadadapt.estimators.drem import DREMEstimator
+from quadadapt.estimators.gate import TrustGateParams
 from quadadapt.estimators.iv import IVEstimator
 from quadadapt.estimators.paper import LAWS, PaperLaw, PaperLawParams
 from quadadapt.estimators.rls import CUSUM_THRESHOLD, RLSEstimator
@@ -305,6 +306,16 @@ class DelayCompensationSection(_Record):
 
 
 @record
+class TrustGateSection(_Record):
+    """What the control law takes from a control-role estimator other than the paper's law
+    (estimators/gate.py): its answer once trusted (inside the projection box, physical, the 95 %
+    interval at most ``ci95_rel_max`` of the estimate), else the last trusted one."""
+
+    enabled: Bool = declared(TrustGateParams, "enabled")
+    ci95_rel_max: Num(gt=0, le=1e3) = declared(TrustGateParams, "ci95_rel_max")
+
+
+@record
 class ControllerSection(_Record):
     kp: Vec3(**GAIN) = (4.0, 4.0, 6.0)
     kd: Vec3(**GAIN) = (3.0, 3.0, 4.0)
@@ -324,6 +335,8 @@ class ControllerSection(_Record):
     # Which estimator feeds the control law: "paper" (the law configured by this section) or the
     # name of an entry of the top-level estimators: list (the only way to choose the control role).
     estimator: SafeName = "paper"
+    # Certainty equivalence's safety net for that estimator (not used with the paper's law).
+    trust_gate: Section(TrustGateSection) = dataclasses.field(default_factory=TrustGateSection)
     # Off by default; {} predicts through actuation.delay_periods (README, Delay compensation).
     delay_compensation: Section(DelayCompensationSection, optional=True) | None = None
 

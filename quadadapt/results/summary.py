@@ -110,6 +110,8 @@ def estimator_summaries(result: FlightResult, true_diag: np.ndarray, true_com_m:
                 entry["com_covers_truth"] = [bool(abs(d) <= c * 1e3) for d, c in zip(err, com_ci[:2])]
         if e.get("alarms_s") is not None:  # the change test's alarm times, s (rls/iv cusum_threshold)
             entry["alarms_s"] = [float(a) for a in e["alarms_s"]]
+        if e.get("trust_gate") is not None:  # the control law's trust gate (estimators/gate.py)
+            entry["trust_gate"] = dict(e["trust_gate"])
         if e.get("failed") is not None:  # estimators/guard.py: its answers from then on are null
             entry["failed"] = dict(e["failed"])
         out[name] = entry

@@ -105,6 +105,7 @@ class BatchFlight:
                                  block_samples=min(BLOCK_SAMPLES, self.n_updates // base.controls_per_log + 1))
         self.loop = ControlLoop(self.law, self.estimator, self.shadows, self.recorder)
         self.loop.control_label = control_label
+        self.loop.gate = build.trust_gate(scenarios, self.estimator)
         self.faults: list[Fault | None] = [None] * n
         if self.io is not None:
             self.loop.io, self.recorder.extra_source = self.io, self.io.log_values
@@ -294,7 +295,7 @@ class BatchFlight:
                 w1_final=w1_f[i].copy(), w2_final_kg_m2=w2_f[i].copy(),
                 diverged_reason=reasons[i], diverged_at_s=None if math.isnan(at[i]) else float(at[i]),
                 stats=self.recorder.stats(i, final_error),
-                estimators=estimator_answers(self.estimator, self.shadows, i, self.faults[i]),
+                estimators=estimator_answers(self.estimator, self.shadows, i, self.faults[i], self.loop.gate),
                 events=[] if io is None else io.applied[i],
             ))
         return results

@@ -72,10 +72,11 @@ def _final(answer, j: int = 0) -> np.ndarray:
     return rows[j if rows.shape[0] > 1 else 0].copy()
 
 
-def estimator_answers(control, shadows, j: int = 0, fault=None) -> dict[str, dict]:
+def estimator_answers(control, shadows, j: int = 0, fault=None, gate=None) -> dict[str, dict]:
     """The final answers of every estimator of flight ``j`` (see FlightResult.estimators). A
     failed estimator's entry has ``failed``: method, at_s, reason (estimators/guard.py); its
-    answers are NaN. ``fault``: the flight's :class:`~quadadapt.sim.loop.Fault`, if it ended on one."""
+    answers are NaN. ``fault``: the flight's :class:`~quadadapt.sim.loop.Fault`, if it ended on one.
+    ``gate``: the control role's trust gate (its entry gains ``trust_gate``, TrustGate.summary)."""
     def row(values) -> np.ndarray:
         rows = as_rows(values)  # one row when every flight of a batch holds the same value
         return rows[j if rows.shape[0] > 1 else 0].copy()
@@ -111,6 +112,8 @@ def estimator_answers(control, shadows, j: int = 0, fault=None) -> dict[str, dic
             for key in ("ci95_kg_m2", "products_kg_m2", "torque_bias_nm", "com_m", "com_ci95_m"):
                 if entry[key] is not None:
                     entry[key] = np.full(3, np.nan)
+        if role == "control" and gate is not None:
+            entry["trust_gate"] = gate.summary(j)
         out[est.name] = entry
     return out
 
@@ -146,6 +149,7 @@ class Flight:
         self.recorder = recorder
         self.loop = ControlLoop(self.law, self.estimator, self.shadows, recorder)
         self.loop.control_label = control_label
+        self.loop.gate = build.trust_gate([scenario], self.estimator)
         self.fault: Fault | None = None
         if self.io is not None:
             self.loop.io, recorder.extra_source = self.io, self.io.log_values
@@ -367,7 +371,7 @@ class Flight:
             diverged_at_s=at,
             stats=self.recorder.stats(0, final_error),
             interrupted=interrupted,
-            estimators=estimator_answers(self.estimator, self.shadows, 0, self.fault),
+            estimators=estimator_answers(self.estimator, self.shadows, 0, self.fault, self.loop.gate),
             events=[] if io is None else io.applied[0],
         )
 

@@ -16,8 +16,9 @@ import numpy as np
 
 from quadadapt.control.law import ControlLaw, ControlStep
 from quadadapt.control.mixer import MIX_ROWS
-from quadadapt.estimators.base import Estimator, RateSignals
-from quadadapt.estimators.guard import EstimatorFault, finite_components, fmt, guard, nonfinite_rows
+from quadadapt.estimators.base import ANS_CI95, ANS_INERTIA, ANS_W1, ANS_WIDTH, Estimator, RateSignals, as_rows, from_rows
+from quadadapt.estimators.gate import TrustGate
+from quadadapt.estimators.guard import EstimatorFault, Guarded, finite_components, fmt, guard, nonfinite_rows
 from quadadapt.estimators.paper import PaperLaw
 from quadadapt.sim.recorder import Recorder
 
@@ -76,6 +77,9 @@ class ControlLoop:
         # Fault of flight j) ends those flights (a single flight raises the Fault instead).
         self.control_label = f"controller ({getattr(control, 'name', 'paper')})"
         self.on_fault: Callable[[np.ndarray, Callable[[int], Fault]], None] | None = None
+        # Certainty equivalence's trust gate (estimators/gate.py; config/build.trust_gate): None
+        # with the paper's law in the control role.
+        self.gate: TrustGate | None = None
 
     def _fault(self, t: float, active: np.ndarray | None, reason: Callable[[int], str], rows: np.ndarray | None = None,
                method: str | None = None) -> None:
@@ -106,7 +110,30 @@ class ControlLoop:
                         f"inertia_kg_m2 = {fmt(w2_used, j)} at t = {t:.4f} s")
             self._fault(t, active, reason, None if active is None else nonfinite_rows(both, len(active)),
                         method="w1/inertia_kg_m2")
+        if self.gate is not None:
+            w1_g, w2_g = self.gate.apply(t, self._answer_rows(w1_used, w2_used), active)
+            like = 0.0 if active is None else w1_g[:, 0]  # floats for one flight, (N,) columns for a batch
+            w1_used, w2_used = from_rows(w1_g, like), from_rows(w2_g, like)
         return w1_used, w2_used
+
+    def _answer_rows(self, w1_used, w2_used) -> np.ndarray:
+        """The control-role estimator's answer rows (N, ANS_WIDTH) for the gate: a stage-form
+        estimator's own (what the compiled path reads), else W1, inertia and 95 % interval."""
+        n = self.gate.state.shape[0]
+        inner = self.control.inner if isinstance(self.control, Guarded) else self.control
+        ans = getattr(inner, "_ans", None)
+        if isinstance(ans, np.ndarray) and ans.ndim == 2 and ans.shape[1] == ANS_WIDTH and ans.shape[0] in (1, n):
+            return np.ascontiguousarray(np.broadcast_to(ans, (n, ANS_WIDTH)))
+        rows = np.full((n, ANS_WIDTH), np.nan)
+        rows[:, ANS_W1:ANS_W1 + 3] = as_rows(w1_used)
+        rows[:, ANS_INERTIA:ANS_INERTIA + 3] = as_rows(w2_used)
+        try:
+            ci = self.control.ci95_kg_m2()
+        except EstimatorFault:
+            ci = None
+        if ci is not None:
+            rows[:, ANS_CI95:ANS_CI95 + 3] = as_rows(ci)
+        return rows
 
     def update(self, k: int, t: float, pos, vel, quat, nu, ref_pos, ref_vel, ref_acc, ref_yaw: Any,
                write_thrust: Callable[[tuple], Any], active: np.ndarray | None = None) -> ControlStep | None:

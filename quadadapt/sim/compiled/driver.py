@@ -28,6 +28,7 @@ from quadadapt.control.law import (STEP_ALPHA_E, STEP_E, STEP_ETA_D, STEP_ETA_D_
                                    STEP_U, STEP_WRENCH, law_update)
 from quadadapt.disturbances.wind import wind_kernel
 from quadadapt.estimators import composite, concurrent, drem, iv, paper, rls
+from quadadapt.estimators.gate import gate_update
 from quadadapt.estimators.stage import zoo_answer
 from quadadapt.estimators.base import (ANS_ADAPTING, ANS_INERTIA, ANS_W1, KIND_COMPOSITE, KIND_CONCURRENT, KIND_DREM,
                                        KIND_IV, KIND_PAPER, KIND_RLS, SIG_ALPHA_E, SIG_E, SIG_NU, SIG_NU_D,
@@ -39,9 +40,9 @@ from quadadapt.sim.plant_io import delay_push
 
 # ---------------------------------------------------------------------------- layouts
 # Integer layout (idx): where things are in MjData, and the flight's switches.
-I_Q0, I_V0, I_ROTOR, I_ACT, I_BODY, I_ACC, I_HAS_ACT, I_DECIMATION, I_SENSORS, I_WIND, I_DELAY, I_LYAPUNOV = (
-    0, 1, 2, 6, 10, 11, 12, 13, 14, 15, 16, 17)
-I_WIDTH = 18
+I_Q0, I_V0, I_ROTOR, I_ACT, I_BODY, I_ACC, I_HAS_ACT, I_DECIMATION, I_SENSORS, I_WIND, I_DELAY, I_LYAPUNOV, I_GATE = (
+    0, 1, 2, 6, 10, 11, 12, 13, 14, 15, 16, 17, 18)
+I_WIDTH = 19
 # Floats (lim): the conservative divergence pre-check, the drag constant, the control period.
 L_MAX_ERR, L_MAX_RATE, L_COS_TILT, L_DRAG_KT, L_DT = 0, 1, 2, 3, 4
 L_WIDTH = 5
@@ -107,7 +108,7 @@ def estimator_answer(kind, state, params, out):
 @kernel
 def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_state, law_params, step, sens_args,
            truth, meas, wind_args, wind, delay_buf, delay_head, kinds, est_states, est_params, answers, sig, active,
-           failed_at, failed_values, values, true_values, lyap_params, scratch, stats, fault):
+           failed_at, failed_values, values, true_values, lyap_params, scratch, stats, fault, gate_state, gate_params):
     """Update ``k`` at times ``t`` (N,) for the flights ``active``: stages 1-5 of the module
     docstring. A flight whose control-role estimate is not finite (BAD_ESTIMATE), or whose rotor
     command is not finite (BAD_COMMAND), ends at this update: ``active[i]`` is cleared and
@@ -157,6 +158,8 @@ def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_sta
         for a in range(3):
             w1[i, a] = control[i, ANS_W1 + a]
             w2[i, a] = control[i, ANS_INERTIA + a]
+    if idx[I_GATE] != 0:  # certainty equivalence's trust gate (estimators/gate.py)
+        gate_update(gate_state, gate_params, t, control, w1, w2, active)
     law_update(law_state, law_params, meas, ref, w1, w2, step)
     for i in range(n):  # ... and one whose rotor command is not finite, before it reaches the rotors
         if active[i]:
@@ -336,7 +339,7 @@ def suspects_batch(qpos, qvel, warn, idx, lim, ref_pos, active, out):
 def fly_periods(k0, nper, nstep, h, times, refs, fa, maddr, daddr, qpos, qvel, act, ctrl, xfrc, sensordata, warn, idx,
                 lim, law_state, law_params, step, sens_args, truth, meas, wind_args, wind, delay_buf, delay_head, kinds,
                 est_states, est_params, answers, sig, active, failed_at, failed_values, values, true_values,
-                lyap_params, scratch, stats, fault, log, log_rows, col_src):
+                lyap_params, scratch, stats, fault, gate_state, gate_params, log, log_rows, col_src):
     """Fly one flight (N = 1 rows; ``qpos``… the MjData's own 1-D views) for up to ``nper``
     control periods from update ``k0``: each period's update, its log row every
     ``idx[I_DECIMATION]``-th update, ``nstep`` physics steps, the pre-check. ``times`` (nper + 1,)
@@ -361,7 +364,7 @@ def fly_periods(k0, nper, nstep, h, times, refs, fa, maddr, daddr, qpos, qvel, a
         status = period(k, t, q2, v2, a2, c2, x3, s2, idx, lim, refs[p:p + 1], law_state, law_params, step,
                         sens_args, truth, meas, wind_args, wind, delay_buf, delay_head, kinds, est_states, est_params,
                         answers, sig, active, failed_at, failed_values, values, true_values, lyap_params, scratch, stats,
-                        fault)
+                        fault, gate_state, gate_params)
         if status != OK:
             return p, status
         if k % decimation == 0:

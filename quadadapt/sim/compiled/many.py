@@ -23,7 +23,7 @@ from quadadapt.sim.monitor import divergence_reason, suspects
 
 def build_plan(bf: Any) -> Plan:
     """The driver's arrays for the :class:`~quadadapt.sim.batch.BatchFlight` ``bf``."""
-    return build(bf.n, bf.base_vehicle, bf.io, bf.recorder, bf.scenarios[0], bf.law, bf.estimator, bf.shadows)
+    return build(bf.n, bf.base_vehicle, bf.io, bf.recorder, bf.scenarios[0], bf.law, bf.estimator, bf.shadows, bf.loop.gate)
 
 
 def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[str, Any]:

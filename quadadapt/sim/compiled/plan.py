@@ -14,6 +14,7 @@ import numpy as np
 
 from quadadapt.control.law import STEP_WIDTH
 from quadadapt.estimators.base import SIG_WIDTH, KernelEstimator
+from quadadapt.estimators.gate import G_WIDTH, GP_WIDTH
 from quadadapt.estimators.guard import Guarded
 from quadadapt.disturbances.wind import WindBatch
 from quadadapt.estimators.paper import PaperLaw
@@ -83,12 +84,15 @@ class Plan:
     fault: np.ndarray
     col_src: np.ndarray
     streams: list
+    gate_state: np.ndarray
+    gate_params: np.ndarray
 
     def period_args(self) -> tuple:
         return (self.idx, self.lim, self.law_state, self.law_params, self.step, self.sens_args, self.truth, self.meas,
                 self.wind_args, self.wind, self.delay_buf, self.delay_head, self.kinds, self.est_states,
                 self.est_params, self.answers, self.sig, self.active, self.failed_at, self.failed_values, self.values,
-                self.true_values, self.lyap_params, self.scratch, self.stats, self.fault)
+                self.true_values, self.lyap_params, self.scratch, self.stats, self.fault, self.gate_state,
+                self.gate_params)
 
 
 def scratch_arrays(n: int, true_w1: np.ndarray, true_diag: np.ndarray) -> tuple:
@@ -138,7 +142,7 @@ def estimator_rows(est: Any) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     return e.KIND, e.state, params, e._ans
 
 def build_plan(n: int, vehicle: Any, io: Any, rec: Any, scenario: Any, law: Any, control_est: Any,
-               shadows: list) -> Plan:
+               shadows: list, gate: Any = None) -> Plan:
     """The driver's arrays for n flights (one Flight, or a BatchFlight's N) from their stage
     objects: the law's, the estimators', the sensors', the wind's and the delay's own arrays
     (the kernels update them in place), and the period update's layout, limits and scratch."""
@@ -159,6 +163,7 @@ def build_plan(n: int, vehicle: Any, io: Any, rec: Any, scenario: Any, law: Any,
     idx[D.I_DELAY] = 0 if delay is None else delay.k
     control = inner(control_est)
     idx[D.I_LYAPUNOV] = int(isinstance(control, PaperLaw) and "lyapunov_v" in rec.columns)
+    idx[D.I_GATE] = int(gate is not None)
     sim = scenario.simulation
     lim = np.zeros(D.L_WIDTH)
     # Conservative thresholds: a flight near a limit is judged by the exact Python test.
@@ -195,4 +200,6 @@ def build_plan(n: int, vehicle: Any, io: Any, rec: Any, scenario: Any, law: Any,
         failed_values=np.full((m, n, 3), np.nan), values=np.full((n, D.V_SHADOWS + 3 * (m - 1)), np.nan),
         true_values=true_values, lyap_params=lyap, scratch=scratch_arrays(n, rec.true_w1, rec.true_diag),
         stats=stats, fault=np.zeros(n, dtype=np.int64),
-        col_src=value_columns(rec.columns, [e.name for e in shadows]), streams=streams)
+        col_src=value_columns(rec.columns, [e.name for e in shadows]), streams=streams,
+        gate_state=gate.state if gate is not None else np.zeros((n, G_WIDTH)),
+        gate_params=gate.params if gate is not None else np.zeros((n, GP_WIDTH)))

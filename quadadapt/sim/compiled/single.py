@@ -27,7 +27,7 @@ def build_plan(flight: Any) -> Plan:
     """The driver's arrays for ``flight`` (a :class:`~quadadapt.sim.flight.Flight` whose
     configuration :func:`unsupported` accepts): :func:`.plan.build_plan` for one flight."""
     return build(1, flight.vehicle, flight.io, flight.recorder, flight.scenario, flight.law, flight.estimator,
-                 flight.shadows)
+                 flight.shadows, flight.loop.gate)
 
 
 def _period_starts(t0: float, periods: int, steps: int, h: float) -> np.ndarray:
