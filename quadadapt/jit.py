@@ -74,3 +74,103 @@ def kernel(fn: F) -> F:
     if _numba is None:
         return fn
     return _numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+
+
+
+
+def _zeros(shape):
+    import numpy as np
+    return np.zeros(shape)
+
+
+if ENABLED:
+    from llvmlite import ir as _ir
+    from numba import types as _types
+    from numba.core import cgutils as _cgutils
+    from numba.core.extending import _Intrinsic
+    from numba.np.arrayobj import make_array as _make_array
+    from numba.np.arrayobj import populate_array as _populate_array
+
+    def _stack_typing(typingctx, shape):
+        if isinstance(shape, _types.IntegerLiteral):
+            dims = (shape.literal_value,)
+        elif isinstance(shape, _types.BaseTuple) and shape.types and all(
+                isinstance(t, _types.IntegerLiteral) for t in shape.types):
+            dims = tuple(t.literal_value for t in shape.types)
+        else:
+            return None  # numba then says no implementation matches: the shape must be constant
+        arrty = _types.Array(_types.float64, len(dims), "C")
+
+        def codegen(context, builder, sig, args):
+            count = 1
+            for d in dims:
+                count *= d
+            # In the function's entry block (alloca_once): one slot per call site, not per call.
+            ptr = _cgutils.alloca_once(builder, _ir.DoubleType(), size=_ir.Constant(_ir.IntType(64), max(count, 1)))
+            _cgutils.memset(builder, ptr, _ir.Constant(_ir.IntType(64), 8 * count), 0)
+            ary = _make_array(arrty)(context, builder)
+            intp = context.get_value_type(_types.intp)
+            strides, step = [], 8
+            for d in reversed(dims):
+                strides.insert(0, _ir.Constant(intp, step))
+                step *= d
+            _populate_array(ary, data=ptr, shape=_cgutils.pack_array(builder, [_ir.Constant(intp, d) for d in dims]),
+                            strides=_cgutils.pack_array(builder, strides), itemsize=_ir.Constant(intp, 8), meminfo=None)
+            return ary._getvalue()
+
+        return arrty(shape), codegen
+
+    class _StackZeros(_Intrinsic):
+        """numba's intrinsic, also callable from Python (where it is np.zeros), so that a
+        kernel's ``.py_func`` (the interpreted reference) runs as it is written."""
+
+        def __call__(self, shape):
+            return _zeros(shape)
+
+    stack_zeros = _StackZeros("stack_zeros", _stack_typing)
+    stack_zeros._register()
+
+    def _strippable(ty) -> bool:
+        if isinstance(ty, _types.Array):
+            return True
+        return isinstance(ty, _types.BaseTuple) and all(_strippable(t) for t in ty.types)
+
+    def _strip(context, builder, ty, val):
+        if isinstance(ty, _types.Array):
+            ary = _make_array(ty)(context, builder, value=val)
+            ary.meminfo = _cgutils.get_null_value(ary.meminfo.type)
+            ary.parent = _cgutils.get_null_value(ary.parent.type)
+            return ary._getvalue()
+        for i, t in enumerate(ty.types):
+            val = builder.insert_value(val, _strip(context, builder, t, builder.extract_value(val, i)), i)
+        return val
+
+    def _unowned_typing(typingctx, x):
+        if not _strippable(x):
+            return None
+        return x(x), lambda context, builder, sig, args: _strip(context, builder, sig.args[0], args[0])
+
+    class _Unowned(_Intrinsic):
+        def __call__(self, x):
+            return x
+
+    unowned = _Unowned("unowned", _unowned_typing)
+    unowned._register()
+else:
+    stack_zeros = _zeros
+
+    def unowned(x):
+        return x
+
+unowned.__doc__ = """``unowned(x)``: the array ``x`` (or a tuple of arrays, nested) as a borrowed view, the same
+data without numba's reference to its owner, so that passing it on costs no atomic reference
+counts (numba counts a reference for every array argument of every kernel call: measured, about
+1,000 a control period of zoo-identify, a fifth of its time). Only for a kernel's own use while
+the owner (its caller's argument) lives: never returned or stored. Interpreted: ``x`` itself."""
+
+stack_zeros.__doc__ = """``stack_zeros(shape)``: a float64 C-order array of zeros of a *constant* shape (an int,
+or a tuple of ints known when the kernel compiles: literals or module constants such as PMAX),
+a kernel's scratch. Compiled, it lives in the calling kernel's stack frame, without numba's heap
+allocation and its reference counts (measured: 40 ns against 4 ns for two arrays);
+interpreted, it is ``np.zeros(shape)``. It must not outlive the kernel that asks for it (never
+returned or stored), and each call gives zeros again (one slot per call site, reused in a loop)."""

@@ -11,6 +11,7 @@ import math
 import unittest.mock
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import quadadapt.campaign.bench as bench
@@ -69,6 +70,7 @@ def test_each_row_is_measured_or_refused_as_the_flight_decides(every):
         if flies:
             assert row["refused"] is None, row
             assert _positive_finite(row["ratio"]) and _positive_finite(row["ratio_cpu"])
+            assert _positive_finite(row["ratio_flying"])
             assert all(math.isfinite(row[k]) and row[k] > 0 for k in ("ms_per_sim_s", "floor_ms_per_sim_s", "updates_per_s"))
         else:
             assert isinstance(row["refused"], str) and len(row["refused"]) > 10, row
@@ -126,10 +128,30 @@ def test_a_refused_path_carries_its_reason_and_is_not_flown_elsewhere(monkeypatc
     assert row["paths"] == [] and row["refused"] == {"compiled": "realism (wind) is not compiled yet"}
     assert flown == []  # not flown on the Python path instead
     assert report["table"] == [{"scenario": "gusty", "path": "compiled", "ms_per_sim_s": None, "floor_ms_per_sim_s": None,
-                                "ratio": None, "ratio_cpu": None, "updates_per_s": None,
+                                "ratio": None, "ratio_flying": None, "ratio_cpu": None, "updates_per_s": None,
                                 "refused": "realism (wind) is not compiled yet", "note": None}]
     assert "gusty" in bench.format_bench(report).splitlines()[-1]
     assert bench.format_bench(report).splitlines()[-1].endswith("refused: realism (wind) is not compiled yet")
+
+
+def test_the_flying_floor_steps_the_flights_steps_from_its_own_states(tmp_path, monkeypatch):
+    """The flying floor runs exactly the flight's physics steps, each block from the state the
+    log holds at its start (the first block: the flight's start)."""
+    scenario, _ = bench._with_duration(load_scenario("identify"), 0.3)
+    result = Flight(scenario, path="compiled").run()
+    model, _ = bench.floor_model(result, tmp_path / "run")
+    calls = []
+    real = bench.mujoco.mj_step
+
+    def counting(m, d, nstep=1):
+        calls.append((nstep, d.qpos[:3].copy()))
+        real(m, d, nstep=nstep)
+
+    monkeypatch.setattr(bench.mujoco, "mj_step", counting)
+    wall = bench.engine_floor_flying(model, result)
+    assert wall > 0 and math.isfinite(wall)
+    assert sum(n for n, _ in calls) == result.physics_steps
+    np.testing.assert_array_equal(np.array([q for _, q in calls]), result.log["pos_m"][:len(calls)])
 
 
 def test_the_floor_steps_the_run_folders_model(tmp_path):

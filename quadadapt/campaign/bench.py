@@ -176,6 +176,38 @@ def engine_floor(model: mujoco.MjModel, physics_steps: int) -> tuple[float, floa
     return wall, cpu
 
 
+def engine_floor_flying(model: mujoco.MjModel, result: Any) -> float:
+    """Wall s of the flight's physics steps on ``model``, stepped from the flight's own states:
+    at each log row its position, attitude, velocities, rotor states and commands are set (not
+    timed), then the steps up to the next row run in one ``mj_step`` call (timed). MuJoCo steps a
+    body at rest faster than a flying one (measured: 7.7 against 8.8 µs a step on the Table 1
+    model, no contacts either way), so :func:`engine_floor` from the hover keyframe is the cheaper
+    floor; this one is the engine's cost on the states the flight flew."""
+    log, sc, v = result.log, result.scenario, result.vehicle
+    need = ("pos_m", "quat_wxyz", "vel_m_s", "nu_rad_s", "rotor_thrust_n")
+    if any(k not in log for k in need) or not len(log["t_s"]):
+        return math.nan
+    cmd = log.get("thrust_applied_n", log.get("thrust_cmd_n", log["rotor_thrust_n"]))
+    data = mujoco.MjData(model)
+    q0, v0, rotors, acts = v.qpos_adr, v.qvel_adr, np.asarray(v.rotor_ids), v.rotor_act_adr
+    per_row = sc.steps_per_control * sc.controls_per_log
+    left, wall = result.physics_steps, 0.0
+    for k in range(len(log["t_s"])):
+        if left <= 0:
+            break
+        data.qpos[q0:q0 + 3], data.qpos[q0 + 3:q0 + 7] = log["pos_m"][k], log["quat_wxyz"][k]
+        data.qvel[v0:v0 + 3], data.qvel[v0 + 3:v0 + 6] = log["vel_m_s"][k], log["nu_rad_s"][k]
+        if acts is not None:
+            data.act[np.asarray(acts)] = log["rotor_thrust_n"][k]
+        data.ctrl[rotors] = cmd[k]
+        n = min(per_row, left)
+        w0 = time.perf_counter()
+        mujoco.mj_step(model, data, nstep=n)
+        wall += time.perf_counter() - w0
+        left -= n
+    return wall
+
+
 WARM_UP_PERIODS = 5
 
 
@@ -199,8 +231,10 @@ def bench_scenario(scenario: Scenario, duration_s: float | None = DEFAULT_DURATI
     requested = list(dict.fromkeys(paths))
     refused = {p: why for p in requested if (why := refusal(scenario, p)) is not None}
     flown = [p for p in requested if p not in refused]
-    samples: dict[str, dict[str, list[float]]] = {p: {"wall": [], "cpu": [], "wall_s": [], "cpu_s": []} for p in flown}
+    samples: dict[str, dict[str, list[float]]] = {p: {"wall": [], "cpu": [], "wall_s": [], "cpu_s": [], "wall_flying": []}
+                                                  for p in flown}
     floor_wall: list[float] = []
+    floor_flying: list[float] = []
     floor_cpu: list[float] = []
     result = None
     model = None
@@ -220,10 +254,13 @@ def bench_scenario(scenario: Scenario, duration_s: float | None = DEFAULT_DURATI
                 model, write_s = floor_model(result, Path(tmp) / "run")
             fw, fc = engine_floor(model, result.physics_steps)
             fw = max(fw, 1e-9)  # a flight that stopped at its first step: a finite ratio all the same
+            ff = max(engine_floor_flying(model, result), 1e-9)
             floor_wall.append(fw)
             floor_cpu.append(fc)
+            floor_flying.append(ff)
             for p, (wall, cpu) in round_times.items():
                 samples[p]["wall"].append(wall / fw)
+                samples[p]["wall_flying"].append(wall / ff)
                 samples[p]["cpu"].append(cpu / max(fc, 1e-9))
                 samples[p]["wall_s"].append(wall)
                 samples[p]["cpu_s"].append(cpu)
@@ -241,6 +278,8 @@ def bench_scenario(scenario: Scenario, duration_s: float | None = DEFAULT_DURATI
         "engine_floor_wall_s": _spread(floor_wall), "engine_floor_cpu_s": _spread(floor_cpu),
         "engine_us_per_step": 1e6 * statistics.median(floor_wall) / max(result.physics_steps, 1),
         "floor_ms_per_sim_s": 1e3 * statistics.median(floor_wall) / sim_s,
+        "engine_floor_flying_wall_s": _spread(floor_flying),
+        "floor_flying_ms_per_sim_s": 1e3 * statistics.median(floor_flying) / sim_s,
         "write_run_folder_s": write_s,
     })
     for p in flown:
@@ -248,6 +287,7 @@ def bench_scenario(scenario: Scenario, duration_s: float | None = DEFAULT_DURATI
         wall = statistics.median(s["wall_s"])
         row[p] = {
             "ratio_wall": _spread(s["wall"]), "ratio_cpu": _spread(s["cpu"]),
+            "ratio_wall_flying": _spread(s["wall_flying"]),
             "wall_s": _spread(s["wall_s"]), "cpu_s": _spread(s["cpu_s"]),
             "ms_per_sim_s": 1e3 * wall / sim_s,
             "updates_per_s": result.control_updates / wall,
@@ -411,12 +451,13 @@ def _table(report: dict[str, Any]) -> list[dict[str, Any]]:
         for p in report["paths"]:
             if p in r["refused"] or p not in r:
                 rows.append({"scenario": r["scenario"], "path": p, "ms_per_sim_s": None, "floor_ms_per_sim_s": None,
-                             "ratio": None, "ratio_cpu": None, "updates_per_s": None,
+                             "ratio": None, "ratio_flying": None, "ratio_cpu": None, "updates_per_s": None,
                              "refused": r["refused"].get(p, "not measured"), "note": None})
                 continue
             x = r[p]
             rows.append({"scenario": r["scenario"], "path": p, "ms_per_sim_s": x["ms_per_sim_s"],
-                         "floor_ms_per_sim_s": r["floor_ms_per_sim_s"], "ratio": x["ratio_wall"], "ratio_cpu": x["ratio_cpu"],
+                         "floor_ms_per_sim_s": r["floor_ms_per_sim_s"], "ratio": x["ratio_wall"],
+                         "ratio_flying": x.get("ratio_wall_flying"), "ratio_cpu": x["ratio_cpu"],
                          "updates_per_s": x["updates_per_s"], "refused": None, "note": None})
     campaigns = []
     if "benchmark" in report:
@@ -432,12 +473,13 @@ def _table(report: dict[str, Any]) -> list[dict[str, Any]]:
     for label, p, x, why, note in campaigns:
         if x is None or why is not None:
             rows.append({"scenario": label, "path": p, "ms_per_sim_s": None, "floor_ms_per_sim_s": None, "ratio": None,
-                         "ratio_cpu": None, "updates_per_s": None, "refused": why, "note": None})
+                         "ratio_flying": None, "ratio_cpu": None, "updates_per_s": None, "refused": why, "note": None})
             continue
         share = f"{100 * x['fraction_of_engine']['median']:.0f} % of the engine"
         rows.append({"scenario": label, "path": p, "ms_per_sim_s": x["ms_per_sim_s"],
-                     "floor_ms_per_sim_s": x["floor_ms_per_sim_s"], "ratio": x["ratio_wall"], "ratio_cpu": x["ratio_cpu"],
-                     "updates_per_s": x["updates_per_s"], "refused": None, "note": f"{share}; {note}" if note else share})
+                     "floor_ms_per_sim_s": x["floor_ms_per_sim_s"], "ratio": x["ratio_wall"], "ratio_flying": None,
+                     "ratio_cpu": x["ratio_cpu"], "updates_per_s": x["updates_per_s"], "refused": None,
+                     "note": f"{share}; {note}" if note else share})
     return rows
 
 
@@ -483,21 +525,24 @@ def format_bench(report: dict[str, Any]) -> str:
         if part in report:
             name = report[part].get("suite", report[part].get("sweep"))
             lines += [f"note: {part} {name}: {n}" for n in report[part].get("notes", [])]
-    lines.append(f"ratio to the floor: the engine alone on the same steps (mj_step on the run folder's model.xml, constant "
-                 f"controls; campaigns: mujoco.batch), median [min-max] of {report.get('rounds', '?')} interleaved "
-                 "round(s), wall and CPU time; ms/sim-s: wall ms per simulated second (floor: the engine's)")
+    lines.append(f"ratio to the floor: the engine alone on the same steps (mj_step on the run folder's model.xml from "
+                 f"hover at rest, constant controls; campaigns: mujoco.batch), median [min-max] of "
+                 f"{report.get('rounds', '?')} interleaved round(s), wall and CPU time; vs flying: wall ratio to the "
+                 "same steps stepped from the flight's own logged states (a moving body costs the engine more than one "
+                 "at rest); ms/sim-s: wall ms per simulated second (floor: the engine's)")
     rows = report.get("table") or _table(report)
     w = max([10] + [len(r["scenario"]) + 2 for r in rows])
-    lines.append(f"{'scenario':<{w}}{'path':<10}{'ms/sim-s':>10}{'floor':>9}{'wall ratio':>22}{'CPU ratio':>22}"
-                 f"{'updates/s':>11}  note")
+    lines.append(f"{'scenario':<{w}}{'path':<10}{'ms/sim-s':>10}{'floor':>9}{'wall ratio':>22}{'vs flying':>11}"
+                 f"{'CPU ratio':>22}{'updates/s':>11}  note")
     for r in rows:
         if r["refused"] is not None:
-            lines.append(f"{r['scenario']:<{w}}{r['path']:<10}{'-':>10}{'-':>9}{'-':>22}{'-':>22}{'-':>11}  "
+            lines.append(f"{r['scenario']:<{w}}{r['path']:<10}{'-':>10}{'-':>9}{'-':>22}{'-':>11}{'-':>22}{'-':>11}  "
                          f"refused: {r['refused']}")
             continue
         tail = f"  {r['note']}" if r["note"] else ""
         lines.append(f"{r['scenario']:<{w}}{r['path']:<10}{_num(r['ms_per_sim_s'], '.1f'):>10}"
-                     f"{_num(r['floor_ms_per_sim_s'], '.1f'):>9}{_r(r['ratio']):>22}{_r(r['ratio_cpu']):>22}"
+                     f"{_num(r['floor_ms_per_sim_s'], '.1f'):>9}{_r(r['ratio']):>22}"
+                     f"{_num((r.get('ratio_flying') or {}).get('median'), '.2f'):>11}{_r(r['ratio_cpu']):>22}"
                      f"{_num(r['updates_per_s'], ',.0f'):>11}{tail}".rstrip())
     return "\n".join(lines)
 

@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from quadadapt.jit import kernel
+from quadadapt.jit import kernel, stack_zeros
 
 from .base import ANS_W1, KIND_COMPOSITE, SIG_ALPHA_E, SIG_E, SIG_NU, SIG_NU_D_DOT, SIG_SAT, Vec3
 from .regression import N_PRIMITIVES, PMAX, RP_BIAS, RP_NPAR, RP_PRODUCTS
@@ -84,8 +84,8 @@ def composite_step(row: np.ndarray, prm: np.ndarray, sig_row: np.ndarray, dt_s: 
     p = int(prm[Q_REG + RP_NPAR])
     p0, p1, p2 = sig_row[SIG_NU], sig_row[SIG_NU + 1], sig_row[SIG_NU + 2]
     f = (p1 * p2, p0 * p2, p0 * p1)
-    d_w1 = np.zeros(3)
-    d_theta = np.zeros(p)
+    d_w1 = stack_zeros(3)
+    d_theta = stack_zeros(PMAX)
     # Tracking part, with s from this estimator's own Ŵ1 (see RateSignals.s).
     gate = 1.0 - sig_row[SIG_SAT] if prm[M_FREEZE] != 0.0 else 1.0
     g1, g2 = prm[M_GAMMA1], prm[M_GAMMA2]
@@ -96,10 +96,10 @@ def composite_step(row: np.ndarray, prm: np.ndarray, sig_row: np.ndarray, dt_s: 
         d_theta[j] += gate * g2 * e * s
     if have_point:
         # Torque prediction error, normalised gradient in scaled parameters.
-        theta_s = np.empty(p)
+        theta_s = stack_zeros(PMAX)
         for j in range(p):
             theta_s[j] = row[Z_THETA + j] / row[Z_SCALE + j]
-        eps = np.empty(3)
+        eps = stack_zeros(3)
         m2 = 0.0
         for a in range(3):
             acc = 0.0
@@ -150,11 +150,11 @@ def composite_step(row: np.ndarray, prm: np.ndarray, sig_row: np.ndarray, dt_s: 
 def composite_update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
                      active: np.ndarray) -> None:
     """One control period for the active flights: the regression and the composite step."""
-    phi = np.empty((3, PMAX))
-    phi_s = np.empty((3, PMAX))
-    head = np.empty((3, PMAX))
-    y = np.empty(3)
-    prim = np.empty(N_PRIMITIVES)
+    phi = stack_zeros((3, PMAX))
+    phi_s = stack_zeros((3, PMAX))
+    head = stack_zeros((3, PMAX))
+    y = stack_zeros(3)
+    prim = stack_zeros(N_PRIMITIVES)
     paired = state.shape[0] == 1
     for i in range(state.shape[0]):
         if active[i]:

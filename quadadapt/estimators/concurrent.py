@@ -41,7 +41,7 @@ from typing import Any
 
 import numpy as np
 
-from quadadapt.jit import kernel
+from quadadapt.jit import kernel, stack_zeros
 
 from .base import KIND_CONCURRENT
 from .regression import N_PRIMITIVES, PMAX, RP_NPAR, eigvalsh_rows
@@ -135,14 +135,14 @@ def concurrent_record(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np
     info = np.empty((1, p, p))
     _stack_info(row, p, info[0])
     lam_now = eigvalsh_rows(info)[0, 0]
-    cand = np.empty((p, p))
+    cand = stack_zeros((PMAX, PMAX))
     for j in range(p):
         for k in range(p):
             acc = 0.0
             for a in range(3):
                 acc += phi_s[a, j] * phi_s[a, k]
             cand[j, k] = acc
-    slot = np.empty((p, p))
+    slot = stack_zeros((PMAX, PMAX))
     trial = np.empty((1, p, p))
     best, best_lam = -1, -math.inf
     for s in range(size):
@@ -168,10 +168,10 @@ def concurrent_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.n
         concurrent_record(row, prm, phi_s, y)
         row[C_SINCE] = 0.0
     p = int(prm[Q_REG + RP_NPAR])
-    theta_s = np.empty(p)
+    theta_s = stack_zeros(PMAX)
     for j in range(p):
         theta_s[j] = row[Z_THETA + j] / row[Z_SCALE + j]
-    grad = np.zeros(p)
+    grad = stack_zeros(PMAX)
     floor = prm[C_FLOOR]
     m2_now = 0.0
     for a in range(3):
@@ -182,7 +182,7 @@ def concurrent_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.n
         for j in range(p):
             grad[j] += phi_s[a, j] * eps
             m2_now += phi_s[a, j] * phi_s[a, j]
-    grad_stack = np.zeros(p)
+    grad_stack = stack_zeros(PMAX)
     m2_stack = 0.0
     for s in range(int(row[C_FILLED])):
         base = C_STACK + s * SLOT
@@ -206,11 +206,11 @@ def concurrent_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.n
 def concurrent_update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
                       active: np.ndarray) -> None:
     """One control period for the active flights: the regression, and on a point the step."""
-    phi = np.empty((3, PMAX))
-    phi_s = np.empty((3, PMAX))
-    head = np.empty((3, PMAX))
-    y = np.empty(3)
-    prim = np.empty(N_PRIMITIVES)
+    phi = stack_zeros((3, PMAX))
+    phi_s = stack_zeros((3, PMAX))
+    head = stack_zeros((3, PMAX))
+    y = stack_zeros(3)
+    prim = stack_zeros(N_PRIMITIVES)
     for i in range(state.shape[0]):
         if active[i] and zoo_point(state[i], params[i], sig[i], dt_s, phi, y, prim, head, phi_s):
             concurrent_step(state[i], params[i], phi_s, y, dt_s)

@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from quadadapt.jit import kernel
+from quadadapt.jit import kernel, stack_zeros
 
 from .base import KIND_DREM
 from .regression import N_PRIMITIVES, PMAX, RP_NPAR, eigh_rows
@@ -106,7 +106,7 @@ def drem_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.ndarray
         delta *= lam[j]
     # adj(Ω_n) = Q·diag(Π_{j≠i} λ_j)·Qᵀ, the products from prefix and suffix products (no
     # division: λ may be 0).
-    others = np.empty(p)
+    others = stack_zeros(PMAX)
     prefix = 1.0
     for j in range(p):
         others[j] = prefix
@@ -142,11 +142,11 @@ def drem_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.ndarray
 @kernel
 def drem_update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float, active: np.ndarray) -> None:
     """One control period for the active flights: the regression, and on a point the DREM step."""
-    phi = np.empty((3, PMAX))
-    phi_s = np.empty((3, PMAX))
-    head = np.empty((3, PMAX))
-    y = np.empty(3)
-    prim = np.empty(N_PRIMITIVES)
+    phi = stack_zeros((3, PMAX))
+    phi_s = stack_zeros((3, PMAX))
+    head = stack_zeros((3, PMAX))
+    y = stack_zeros(3)
+    prim = stack_zeros(N_PRIMITIVES)
     for i in range(state.shape[0]):
         if active[i] and zoo_point(state[i], params[i], sig[i], dt_s, phi, y, prim, head, phi_s):
             drem_step(state[i], params[i], phi_s, y, dt_s)

@@ -52,7 +52,7 @@ from quadadapt.estimators.base import (ANS_ADAPTING, ANS_INERTIA, ANS_W1, ANS_WI
 from quadadapt.estimators.robust import (dead_zone_gate_value, e_mod_rate, project_consistent, project_inertia_rows,
                                          sigma_rate)
 from quadadapt.estimators.stage import signals_into
-from quadadapt.jit import kernel
+from quadadapt.jit import kernel, stack_zeros
 
 LAWS = ("corrected", "printed")
 
@@ -154,9 +154,9 @@ def paper_update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: f
     A flight that does not adapt (adapt off, or saturated with pause_on_saturation) keeps its
     estimates; otherwise forward Euler on (26) (with the robust modifications where set), then
     the box and, optionally, the consistent-inertia projection."""
-    dw1 = np.empty(3)
-    dw2 = np.empty(3)
-    f = np.empty(3)
+    dw1 = stack_zeros(3)
+    dw2 = stack_zeros(3)
+    f = stack_zeros(3)
     for i in range(state.shape[0]):
         if not active[i]:
             continue

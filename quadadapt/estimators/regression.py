@@ -132,7 +132,7 @@ from typing import Any
 
 import numpy as np
 
-from quadadapt.jit import kernel
+from quadadapt.jit import kernel, stack_zeros
 
 from .base import SIG_NU, SIG_TAU, SIG_THRUST, SIG_WIDTH, Estimator, RateSignals, Vec3, as_rows, from_rows, w1_from_inertia
 
@@ -212,7 +212,7 @@ def regression_point(rs: np.ndarray, rp: np.ndarray, sig_row: np.ndarray, dt_s: 
                      y: np.ndarray, prim: np.ndarray, head: np.ndarray) -> int:
     """One flight's sample: the rates at the start of the coming period and the torque held over
     it. Returns NO_POINT, POINT or POINT_HEAD (see the module docstring); updates ``rs``."""
-    return regression_point_into(rs, rp, sig_row, dt_s, phi, y, prim, head, np.empty(N_PRIMITIVES))
+    return regression_point_into(rs, rp, sig_row, dt_s, phi, y, prim, head, stack_zeros(N_PRIMITIVES))
 
 
 @kernel
@@ -323,8 +323,8 @@ def regression_update(reg_state: np.ndarray, reg_params: np.ndarray, sig: np.nda
                       active: np.ndarray, phi: np.ndarray, y: np.ndarray, prim: np.ndarray, head: np.ndarray,
                       ready: np.ndarray) -> None:
     """:func:`regression_point` for each active flight of a batch (``ready[i]`` its answer)."""
-    inc = np.empty(N_PRIMITIVES)
-    l_phi, l_y, l_prim, l_head = np.zeros((3, PMAX)), np.zeros(3), np.zeros(N_PRIMITIVES), np.zeros((3, PMAX))
+    inc = stack_zeros(N_PRIMITIVES)
+    l_phi, l_y, l_prim, l_head = stack_zeros((3, PMAX)), stack_zeros(3), stack_zeros(N_PRIMITIVES), stack_zeros((3, PMAX))
     for i in range(reg_state.shape[0]):
         r = NO_POINT
         if active[i]:

@@ -155,7 +155,7 @@ from typing import Any
 
 import numpy as np
 
-from quadadapt.jit import kernel
+from quadadapt.jit import kernel, stack_zeros
 
 from .base import (ANS_BIAS, ANS_ADAPTING, ANS_CI95, ANS_COM, ANS_COM_CI95, ANS_INERTIA, ANS_PRODUCTS, ANS_W1,
                    KIND_RLS, SIG_NU, KernelEstimator, from_rows)
@@ -419,25 +419,25 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
             iv: bool) -> None:
     """One control update of RLS (iv False) or the IV (iv True) for every active flight."""
     n = state.shape[0]
-    phi = np.zeros((3, PMAX))
-    y = np.zeros(3)
-    prim = np.zeros(N_PRIMITIVES)
-    inc = np.zeros(N_PRIMITIVES)
-    head = np.zeros((3, PMAX))
-    phi_s = np.zeros((3, PMAX))
-    y_s = np.zeros(3)
-    z = np.zeros((3, PMAX))
-    y_z = np.zeros(3)
-    pm = np.zeros((PMAX, PMAX))
-    theta_s = np.zeros(PMAX)
-    pz = np.zeros(PMAX)
-    kg = np.zeros(PMAX)
-    ftp = np.zeros(PMAX)
-    eps = np.zeros(3)
-    den = np.zeros(3)
-    nu3 = np.zeros(3)
-    back = np.zeros(3)
-    shifted_inc = np.zeros(3)
+    phi = stack_zeros((3, PMAX))
+    y = stack_zeros(3)
+    prim = stack_zeros(N_PRIMITIVES)
+    inc = stack_zeros(N_PRIMITIVES)
+    head = stack_zeros((3, PMAX))
+    phi_s = stack_zeros((3, PMAX))
+    y_s = stack_zeros(3)
+    z = stack_zeros((3, PMAX))
+    y_z = stack_zeros(3)
+    pm = stack_zeros((PMAX, PMAX))
+    theta_s = stack_zeros(PMAX)
+    pz = stack_zeros(PMAX)
+    kg = stack_zeros(PMAX)
+    ftp = stack_zeros(PMAX)
+    eps = stack_zeros(3)
+    den = stack_zeros(3)
+    nu3 = stack_zeros(3)
+    back = stack_zeros(3)
+    shifted_inc = stack_zeros(3)
     # Second pass (eigenvalue bound, resetting): which flights, their decompositions.
     decomposed = np.zeros(n, dtype=np.bool_)
     eig_lam = np.empty((n, PMAX))  # read only where decomposed
@@ -793,7 +793,7 @@ def _covariance_entry(state: np.ndarray, i: int, meat: np.ndarray, p: int, r: in
 
 @kernel
 def _covariance(state: np.ndarray, params: np.ndarray, out: np.ndarray, iv: bool) -> None:
-    meat, lag, vec = np.zeros((PMAX, PMAX)), np.zeros((PMAX, PMAX)), np.zeros((3, PMAX))
+    meat, lag, vec = stack_zeros((PMAX, PMAX)), stack_zeros((PMAX, PMAX)), stack_zeros((3, PMAX))
     for i in range(state.shape[0]):
         p = _sandwich(state, params, i, iv, meat, lag, vec)
         for r in range(PMAX):
@@ -809,7 +809,7 @@ def rls_covariance(state: np.ndarray, params: np.ndarray, out: np.ndarray) -> No
 
 @kernel
 def _answer(state: np.ndarray, params: np.ndarray, out: np.ndarray, iv: bool) -> None:
-    meat, lag, vec = np.zeros((PMAX, PMAX)), np.zeros((PMAX, PMAX)), np.zeros((3, PMAX))
+    meat, lag, vec = stack_zeros((PMAX, PMAX)), stack_zeros((PMAX, PMAX)), stack_zeros((3, PMAX))
     for i in range(state.shape[0]):
         ix, iy, iz = state[i, R_THETA], state[i, R_THETA + 1], state[i, R_THETA + 2]
         out[i, ANS_W1], out[i, ANS_W1 + 1], out[i, ANS_W1 + 2] = (iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz

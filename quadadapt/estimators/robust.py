@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from quadadapt.jit import kernel
+from quadadapt.jit import kernel, stack_zeros
 
 Component = Any  # float or (N,) array
 
@@ -169,7 +169,7 @@ def project_consistent(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: fl
     x0, x1, x2 = x[0], x[1], x[2]
     if not (math.isfinite(x0) and math.isfinite(x1) and math.isfinite(x2)):
         return True
-    c = np.empty(9)
+    c = stack_zeros(9)
     for j in range(3):
         c[j] = lo[j]
         c[3 + j] = -hi[j]
@@ -186,7 +186,7 @@ def project_consistent(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: fl
             break
     if inside:
         return True
-    slack = np.empty(9)
+    slack = stack_zeros(9)
     for k in range(9):
         slack[k] = _normal_dot(k, x0, x1, x2) - (c[k] if math.isfinite(c[k]) else 0.0)
     best_d = math.inf
@@ -202,7 +202,7 @@ def project_consistent(x: np.ndarray, lo: np.ndarray, hi: np.ndarray, margin: fl
         r0 = slack[_SET_IDX[s, 0]]
         r1 = slack[_SET_IDX[s, 1]] if size > 1 else 0.0
         r2 = slack[_SET_IDX[s, 2]] if size > 2 else 0.0
-        cand = np.empty(3)
+        cand = stack_zeros(3)
         for j in range(3):
             t0, t1, t2 = r0 * _SET_PINV[s, j, 0], r1 * _SET_PINV[s, j, 1], r2 * _SET_PINV[s, j, 2]
             # The summation order of the vectorised einsum this replaced (it followed the memory

@@ -33,7 +33,7 @@ from quadadapt.estimators.stage import zoo_answer
 from quadadapt.estimators.base import (ANS_ADAPTING, ANS_INERTIA, ANS_W1, KIND_COMPOSITE, KIND_CONCURRENT, KIND_DREM,
                                        KIND_IV, KIND_PAPER, KIND_RLS, SIG_ALPHA_E, SIG_E, SIG_NU, SIG_NU_D,
                                        SIG_NU_D_DOT, SIG_S, SIG_SAT, SIG_T, SIG_TAU, SIG_THRUST)
-from quadadapt.jit import kernel
+from quadadapt.jit import kernel, unowned
 from quadadapt.sensors.stage import ARG_G_BIAS, ARG_ST, ST_ATT_ERR, measure_kernel
 from quadadapt.sim.compiled.engine import step_engine
 from quadadapt.sim.plant_io import delay_push
@@ -115,6 +115,15 @@ def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_sta
     ``fault[i]`` says why, before anything of it reaches the rotors, the estimators or the log.
     Returns OK, or the first kind of fault this update met. ``values`` receives each flight's
     value row (the log row's sources)."""
+    # Borrowed views (jit.unowned): the stages' calls below then count no references (a batch calls
+    # this from Python each period; one flight's block loop passes borrowed views already).
+    t, qpos, qvel, act, ctrl, xfrc, sensordata = unowned(t), unowned(qpos), unowned(qvel), unowned(act), unowned(ctrl), unowned(xfrc), unowned(sensordata)
+    idx, lim, ref, law_state, law_params, step = unowned(idx), unowned(lim), unowned(ref), unowned(law_state), unowned(law_params), unowned(step)
+    sens_args, truth, meas, wind_args, wind = unowned(sens_args), unowned(truth), unowned(meas), unowned(wind_args), unowned(wind)
+    delay_buf, delay_head, kinds, sig, active = unowned(delay_buf), unowned(delay_head), unowned(kinds), unowned(sig), unowned(active)
+    failed_at, failed_values, values, true_values = unowned(failed_at), unowned(failed_values), unowned(values), unowned(true_values)
+    lyap_params, scratch, stats, fault = unowned(lyap_params), unowned(scratch), unowned(stats), unowned(fault)
+    gate_state, gate_params = unowned(gate_state), unowned(gate_params)
     n = qpos.shape[0]
     q0, v0 = idx[I_Q0], idx[I_V0]
     # 1. wind, held over the period.
@@ -142,7 +151,7 @@ def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_sta
             for c in range(M_WIDTH):
                 meas[i, c] = truth[i, c]
     # 3. the control-role estimates, the law, the commands.
-    control = answers[0]
+    control = unowned(answers[0])
     faulted = OK
     for i in range(n):  # a flight whose control-role estimate is not finite ends here, before its commands
         if active[i]:
@@ -212,22 +221,24 @@ def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_sta
                     alive = True
             if not alive:
                 continue
-        estimator_update(kinds[j], est_states[j], est_params[j], sig, dt_s, active)
-        estimator_answer(kinds[j], est_states[j], est_params[j], answers[j])
+        # One typed-list lookup per estimator and period (each costs a call and two reference counts).
+        st, pa, an = unowned(est_states[j]), unowned(est_params[j]), unowned(answers[j])
+        estimator_update(kinds[j], st, pa, sig, dt_s, active)
+        estimator_answer(kinds[j], st, pa, an)
         if j == 0:  # what the recorder logs as adapting: the control role's flag after its update
             for i in range(n):
-                values[i, V_ADAPTING] = 0.0 if answers[0][i, ANS_ADAPTING] == 0.0 else 1.0  # as KernelEstimator.adapting
+                values[i, V_ADAPTING] = 0.0 if an[i, ANS_ADAPTING] == 0.0 else 1.0  # as KernelEstimator.adapting
             continue
         for i in range(n):  # a shadow fails in a flight from the update whose estimate is not finite
             if active[i] and math.isnan(failed_at[j, i]):
                 bad = False
                 for a in range(3):
-                    if not math.isfinite(answers[j][i, ANS_INERTIA + a]):
+                    if not math.isfinite(an[i, ANS_INERTIA + a]):
                         bad = True
                 if bad:
                     failed_at[j, i] = t[i]
                     for a in range(3):
-                        failed_values[j, i, a] = answers[j][i, ANS_INERTIA + a]
+                        failed_values[j, i, a] = an[i, ANS_INERTIA + a]
     # 5. the recorder's sources and sums.
     has_act = idx[I_HAS_ACT]
     for i in range(n):
@@ -272,10 +283,6 @@ def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_sta
                 top = now
         for r in range(4):
             values[i, V_WRENCH + r] = step[i, STEP_WRENCH + r]
-        for j in range(1, kinds.shape[0]):
-            failed = not math.isnan(failed_at[j, i])
-            for b in range(3):
-                values[i, V_SHADOWS + 3 * (j - 1) + b] = math.nan if failed else answers[j][i, ANS_INERTIA + b]
         ex = ref[i, 0] - truth[i, T_POS]
         ey = ref[i, 1] - truth[i, T_POS + 1]
         ez = ref[i, 2] - truth[i, T_POS + 2]
@@ -286,6 +293,13 @@ def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_sta
         if top > stats[i, S_MAXT]:
             stats[i, S_MAXT] = top
         stats[i, S_UPDATES] += 1.0
+    for j in range(1, kinds.shape[0]):  # the shadows' estimates (NaN once failed)
+        an = unowned(answers[j])
+        for i in range(n):
+            if active[i]:
+                failed = not math.isnan(failed_at[j, i])
+                for b in range(3):
+                    values[i, V_SHADOWS + 3 * (j - 1) + b] = math.nan if failed else an[i, ANS_INERTIA + b]
     if idx[I_LYAPUNOV] != 0:  # the paper's law in the control role logs its Lyapunov function (28)
         for i in range(n):
             for a in range(3):
@@ -348,6 +362,15 @@ def fly_periods(k0, nper, nstep, h, times, refs, fa, maddr, daddr, qpos, qvel, a
     flown, status): OK, SUSPECT (after the last period flown), BAD_ESTIMATE / BAD_COMMAND (at
     the period after those flown, before anything was written), CLOCK (the clock is not the
     sampled one)."""
+    # Borrowed views for the block (jit.unowned): the period update's calls then count no references.
+    times, refs, qpos, qvel, act, ctrl = unowned(times), unowned(refs), unowned(qpos), unowned(qvel), unowned(act), unowned(ctrl)
+    xfrc, sensordata, warn, idx, lim = unowned(xfrc), unowned(sensordata), unowned(warn), unowned(idx), unowned(lim)
+    law_state, law_params, step, sens_args = unowned(law_state), unowned(law_params), unowned(step), unowned(sens_args)
+    truth, meas, wind_args, wind = unowned(truth), unowned(meas), unowned(wind_args), unowned(wind)
+    delay_buf, delay_head, kinds, sig, active = unowned(delay_buf), unowned(delay_head), unowned(kinds), unowned(sig), unowned(active)
+    failed_at, failed_values, values, true_values = unowned(failed_at), unowned(failed_values), unowned(values), unowned(true_values)
+    lyap_params, scratch, stats, fault = unowned(lyap_params), unowned(scratch), unowned(stats), unowned(fault)
+    gate_state, gate_params, log, log_rows, col_src = unowned(gate_state), unowned(gate_params), unowned(log), unowned(log_rows), unowned(col_src)
     t = np.empty(1)
     t[0] = times[0]
     tk = times[0]
