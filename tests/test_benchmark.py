@@ -579,12 +579,13 @@ def _digest(items) -> str:
 _ADDED_ESTIMATOR_KEYS = {"com", "com_prior_std_m", "ci_hac", "cusum_threshold", "cusum_drift", "cusum_warmup_points",
                          "instrument_shift_periods"}
 _ADDED_ESTIMATORS = {"recommended"}
-_ADDED_CONTROLLER_KEYS = {"delay_compensation"}
+# Controller keys added after the recording, at their defaults there (the trust gate: issue 19).
+_ADDED_CONTROLLER_KEYS = {"delay_compensation": None, "trust_gate": {"enabled": True, "ci95_rel_max": 0.1}}
 
 
 def _as_recorded(plain: dict) -> dict:
     out = dict(plain)
-    assert all(plain["controller"][k] is None for k in _ADDED_CONTROLLER_KEYS)
+    assert all(plain["controller"][k] == v for k, v in _ADDED_CONTROLLER_KEYS.items())
     out["controller"] = {k: v for k, v in plain["controller"].items() if k not in _ADDED_CONTROLLER_KEYS}
     kept = [e for e in plain["estimators"] if e["name"] not in _ADDED_ESTIMATORS]
     assert all(not e.get("com") and not e.get("ci_hac") and e.get("cusum_threshold") is None

@@ -54,6 +54,7 @@ from quadadapt.results.outputs import write_text_atomic
 from quadadapt.results.run_folder import MODEL, write_run_folder
 from quadadapt.results.scores import finite_or_none
 from quadadapt.sim import compiled
+from quadadapt.sim.compiled.many import ENGINE_WALL_S
 from quadadapt.sim.flight import Flight
 
 PATHS = ("python", "compiled")
@@ -321,8 +322,9 @@ def _engine_alone(scenarios: list[Scenario], groups: list[list[int]], threads: i
 
 
 def _campaign_numbers(scenarios: list[Scenario], walls: list[float], cpus: list[float], engine_walls: list[float],
-                      engine_cpus: list[float]) -> dict[str, Any]:
-    """The ratios of a campaign's times to the engine's, round by round, and its rates."""
+                      engine_cpus: list[float], stepping: list[float] | None = None) -> dict[str, Any]:
+    """The ratios of a campaign's times to the engine's, round by round, and its rates;
+    ``stepping``: per round, the wall s the campaign itself spent in ``mujoco.batch.step``."""
     steps = [planned_steps(s) for s in scenarios]
     sim_s = sum(s.simulation.duration_s for s in scenarios)
     wall, engine = statistics.median(walls), statistics.median(engine_walls)
@@ -332,6 +334,8 @@ def _campaign_numbers(scenarios: list[Scenario], walls: list[float], cpus: list[
         "ratio_wall": _spread([w / e for w, e in zip(walls, engine_walls)]),
         "ratio_cpu": _spread([c / max(e, 1e-9) for c, e in zip(cpus, engine_cpus)]),
         "fraction_of_engine": _spread([e / w for w, e in zip(walls, engine_walls)]),
+        # The engine as the flights fly it (moving bodies step slower than the floor's at rest).
+        "fraction_stepping": _spread([s / w for w, s in zip(walls, stepping)]) if stepping else None,
         "ms_per_sim_s": 1e3 * wall / sim_s, "floor_ms_per_sim_s": 1e3 * engine / sim_s,
         "updates_per_s": sum(u for _, u in steps) / wall,
     }
@@ -348,14 +352,16 @@ def bench_benchmark(rounds: int, suite_name: str | None = None) -> dict[str, Any
     scenarios = [parse_scenario(f["raw"], source=f["name"]) for f in suite.flights]
     groups = chunks(suite)
     threads = suite.file.threads
-    walls, cpus, engine_walls, engine_cpus = [], [], [], []
+    walls, cpus, engine_walls, engine_cpus, stepping = [], [], [], [], []
     board: dict[str, Any] = {}
     for _ in range(rounds):
         with tempfile.TemporaryDirectory() as tmp:
             def campaign() -> dict[str, Any]:
                 return run_benchmark(load_suite(suite_name, quick=True), Path(tmp) / "benchmark", progress=False)
 
+            e0 = ENGINE_WALL_S[0]
             wall, cpu, board = _timed(campaign, time.process_time)
+            stepping.append(ENGINE_WALL_S[0] - e0)
         ew, ec = _engine_alone(scenarios, groups, threads)
         walls.append(wall)
         cpus.append(cpu)
@@ -365,7 +371,7 @@ def bench_benchmark(rounds: int, suite_name: str | None = None) -> dict[str, Any
     stages = {k[: -len("_wall_time_s")]: run[k] for k in ("flying_wall_time_s", "scoring_wall_time_s", "writing_wall_time_s",
                                                             "figures_wall_time_s", "report_wall_time_s") if k in run}
     return {"suite": suite.name, "quick": True, "flights": len(suite.flights), "chunks": len(groups), "threads": threads,
-            "rounds": rounds, **_campaign_numbers(scenarios, walls, cpus, engine_walls, engine_cpus),
+            "rounds": rounds, **_campaign_numbers(scenarios, walls, cpus, engine_walls, engine_cpus, stepping),
             "stages_wall_s": stages, "notes": list(run.get("notes", []))}
 
 
@@ -391,7 +397,7 @@ def bench_sweep(path: str | Path, flights: int | None, duration_s: float | None,
     requested = list(dict.fromkeys(paths))
     refused: dict[str, str] = {}
     one_batch = [list(range(count))]
-    samples: dict[str, dict[str, list[float]]] = {p: {"wall": [], "cpu": [], "frac_wall": [], "frac_cpu": []}
+    samples: dict[str, dict[str, list[float]]] = {p: {"wall": [], "cpu": [], "frac_wall": [], "frac_cpu": [], "stepping": []}
                                                   for p in [*requested, COMMAND]}
     engine_rates, engine_walls, engine_cpus = [], [], []
     control_path = None
@@ -399,26 +405,29 @@ def bench_sweep(path: str | Path, flights: int | None, duration_s: float | None,
         times = {}
         for p in [q for q in requested if q not in refused]:
             bf = BatchFlight(scenarios, nthread=threads, path=p)
+            e0 = ENGINE_WALL_S[0]
             try:
                 wall, cpu, results = _timed(bf.run, time.process_time)
             except compiled.Unavailable as exc:  # the batch's own choice: refused, not flown elsewhere
                 refused[p] = plain_reason(str(exc), scenarios[0])
                 continue
-            times[p] = (wall, cpu, sum(r.physics_steps for r in results))
+            times[p] = (wall, cpu, sum(r.physics_steps for r in results), ENGINE_WALL_S[0] - e0)
         with tempfile.TemporaryDirectory() as tmp:
+            e0 = ENGINE_WALL_S[0]
             wall, cpu, info = _timed(lambda: run_sweep(sweep, Path(tmp) / "sweep", progress=False, measure_engine=False),
                                      time.process_time)
         control_path = info.get("control_path")
-        times[COMMAND] = (wall, cpu, info["physics_steps"])
+        times[COMMAND] = (wall, cpu, info["physics_steps"], ENGINE_WALL_S[0] - e0)  # 0: flown in other processes
         ew, ec = _engine_alone(scenarios, one_batch, threads)
         total = count * planned_steps(scenarios[0])[0]
         engine_rates.append(total / ew)
         engine_walls.append(ew)
         engine_cpus.append(ec)
-        for p, (wall, cpu, done) in times.items():
+        for p, (wall, cpu, done, stepping) in times.items():
             s = samples[p]
             s["wall"].append(wall)
             s["cpu"].append(cpu)
+            s["stepping"].append(stepping)
             # Fraction of the engine's throughput: (sim-steps/s flown) / (sim-steps/s of the engine).
             s["frac_wall"].append((done / wall) / (total / ew))
             s["frac_cpu"].append((done / max(cpu, 1e-9)) / (total / max(ec, 1e-9)))
@@ -430,7 +439,8 @@ def bench_sweep(path: str | Path, flights: int | None, duration_s: float | None,
     for p in [*flown, COMMAND]:
         s = samples[p]  # a path is refused in the first round or flown in every round
         out[p] = {"fraction_wall": _spread(s["frac_wall"]), "fraction_cpu": _spread(s["frac_cpu"]),
-                  **_campaign_numbers(scenarios, s["wall"], s["cpu"], engine_walls, engine_cpus)}
+                  **_campaign_numbers(scenarios, s["wall"], s["cpu"], engine_walls, engine_cpus,
+                                      s["stepping"] if all(x > 0 for x in s["stepping"]) else None)}
     return out
 
 
@@ -476,6 +486,8 @@ def _table(report: dict[str, Any]) -> list[dict[str, Any]]:
                          "ratio_flying": None, "ratio_cpu": None, "updates_per_s": None, "refused": why, "note": None})
             continue
         share = f"{100 * x['fraction_of_engine']['median']:.0f} % of the engine"
+        if x.get("fraction_stepping"):
+            share += f" (at rest); {100 * x['fraction_stepping']['median']:.0f} % of the wall in mujoco.batch.step"
         rows.append({"scenario": label, "path": p, "ms_per_sim_s": x["ms_per_sim_s"],
                      "floor_ms_per_sim_s": x["floor_ms_per_sim_s"], "ratio": x["ratio_wall"], "ratio_flying": None,
                      "ratio_cpu": x["ratio_cpu"], "updates_per_s": x["updates_per_s"], "refused": None,

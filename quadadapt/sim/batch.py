@@ -229,7 +229,9 @@ class BatchFlight:
                 if len(ids) == 0:
                     break
                 updates[ids] += 1
+                w0 = time.perf_counter()
                 b.step(ids, nstep=steps)
+                compiled_many.ENGINE_WALL_S[0] += time.perf_counter() - w0
                 # The single flight's divergence test, vectorized, at the end of the period.
                 t_end = float(clock[ids[0]])
                 ref_end, ref_end_t = self._reference(t_end), t_end

@@ -235,16 +235,21 @@ class PlantIO:
         # event at t_s = k·Δt falls in period k, not k − 1), and the bound events are due before.
         return k * self.dt_s + self.dt_s * (1.0 - 1e-9)
 
-    def apply_events(self, t: float, active: np.ndarray | None = None) -> None:
-        """The events due in the period that starts at ``t`` ([t, t + Δt)), applied to the plant."""
+    def apply_events(self, t: float, active: np.ndarray | None = None) -> bool:
+        """The events due in the period that starts at ``t`` ([t, t + Δt)), applied to the plant;
+        True when one was (the truth changed)."""
         end = self._period_end(round(t / self.dt_s))
-        due = np.flatnonzero(self._next_t < end)
-        for i in due:
+        if not self._next_t.min(initial=math.inf) < end:  # nothing due (every period of a batch asks)
+            return False
+        applied = False
+        for i in np.flatnonzero(self._next_t < end):
             if active is not None and not active[i]:
                 continue
             while self.pending[i] and self.pending[i][0].t_s < end:
                 self._apply(i, self.pending[i].pop(0), t)
+                applied = True
             self._next_t[i] = self.pending[i][0].t_s if self.pending[i] else math.inf
+        return applied
 
     def next_event_period(self, k: int, active: np.ndarray | None = None) -> int | None:
         """The first period after ``k`` in which an event of a flight still flying falls due

@@ -8,6 +8,7 @@ so both give the same numbers.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, Callable
 
 import mujoco
@@ -19,6 +20,12 @@ from quadadapt.sim.compiled.plan import Plan
 from quadadapt.sim.compiled.plan import build_plan as build
 from quadadapt.sim.loop import Fault
 from quadadapt.sim.monitor import divergence_reason, suspects
+
+
+ENGINE_WALL_S = [0.0]
+"""Wall seconds this process has spent inside ``mujoco.batch.step`` flying batches (both paths):
+``quadadapt bench`` reads it around a campaign, for the share of its wall time that is the
+engine stepping the flights as they fly."""
 
 
 def build_plan(bf: Any) -> Plan:
@@ -53,14 +60,13 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
     flagged = np.zeros(n, dtype=bool)
     warn_numbers = b.warning[:, :, 0]  # a view of the batch's live counters
     args = plan.period_args()[2:]  # the same arrays every period (refilled in place)
+    ids = np.flatnonzero(active)  # the flights still flying: recomputed when one ends
     with np.errstate(all="ignore"):
         for k in range(bf.n_updates):
-            ids = np.flatnonzero(active)
             if len(ids) == 0:
                 break
             t = float(clock[ids[0]])
-            if io is not None:  # events of this period (the wind is the kernel's)
-                io.apply_events(t, active)
+            if io is not None and io.apply_events(t, active):  # events of this period (the wind is the kernel's)
                 plan.true_values[:] = np.concatenate([io.true_mass[:, None], io.true_diag, io.true_com], axis=1)
             for s in plan.streams:
                 s.ensure()
@@ -84,12 +90,15 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
             if len(ids) == 0:
                 break
             updates[ids] += 1
+            w0 = time.perf_counter()
             b.step(None if len(ids) == n else ids, nstep=steps)  # None: all, without validating ids
+            ENGINE_WALL_S[0] += time.perf_counter() - w0
             t_end = float(clock[ids[0]])
-            ref_end = np.stack([refs[traj_index[i], j + 1, 0:3] if ref_t[j + 1] == t_end else
-                                unique[traj_index[i]](t_end).pos_m for i in range(n)]) \
-                if len(unique) > 1 else np.broadcast_to(refs[0, j + 1, 0:3] if ref_t[j + 1] == t_end
-                                                        else unique[0](t_end).pos_m, (n, 3))
+            if ref_t[j + 1] == t_end:  # the block's next row (every period but after a clock surprise)
+                ref_end = refs[traj_index, j + 1, 0:3] if len(unique) > 1 else np.broadcast_to(refs[0, j + 1, 0:3], (n, 3))
+            else:
+                ref_end = np.stack([unique[traj_index[i]](t_end).pos_m for i in range(n)]) if len(unique) > 1 \
+                    else np.broadcast_to(unique[0](t_end).pos_m, (n, 3))
             # The compiled pre-check (conservative), then the exact test on the flights it flags,
             # with the numbers the numpy pre-check gives (sim/monitor.py; per row, so the same).
             if D.suspects_batch(qpos, qvel, warn_numbers, plan.idx, plan.lim, ref_end, active, flagged):
@@ -102,6 +111,7 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
                                                bool(bad[m]), bool(bad_ctrl[m]))
                     if reason is not None:
                         reasons[i], at[i], active[i] = reason, t_end, False
+                ids = np.flatnonzero(active)
             if progress is not None and k % 100 == 0:
                 progress(k)
     _write_back(bf, plan)
