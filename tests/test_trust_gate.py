@@ -156,3 +156,55 @@ def test_compiled_and_python_paths_agree_with_the_gate_holding_and_opening():
         _same_logs(rp_i.log, rc_i.log)
         assert rp_i.estimators["recommended"]["trust_gate"] == rc_i.estimators["recommended"]["trust_gate"]
     _same_logs(results[1][0].log, rc.log)
+
+
+WILD = '''
+from quadadapt.estimators.base import Estimator
+
+
+class Wild(Estimator):
+    """A user's plain-Python estimator: nonsense for 0.2 s, then the truth; no interval."""
+
+    name = "wild"
+
+    def reset(self, w1_0, inertia_0_kg_m2):
+        self.t = 0.0
+        self.i0 = tuple(float(x) for x in inertia_0_kg_m2)
+
+    def update(self, sig, dt_s):
+        self.t += dt_s
+
+    @property
+    def inertia_kg_m2(self):
+        if self.t < 0.2 - 1e-9:
+            return (-1e3, 1e-9, 5.0)
+        return (self.i0[0] * 1.4, self.i0[1] * 1.3, self.i0[2] * 0.7)
+
+    @property
+    def w1(self):
+        ix, iy, iz = self.inertia_kg_m2
+        return ((iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz)
+'''
+
+
+@pytest.mark.parametrize("gate", [True, False])
+def test_a_users_python_estimator_in_the_control_role_goes_through_the_gate(tmp_path, monkeypatch, gate):
+    (tmp_path / "wild_estimator.py").write_text(WILD)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    raw = {"name": "wild-control", "vehicle": {"perturbation": {"inertia_scale": [1.4, 1.3, 0.7]}},
+           "controller": {"estimator": "wild", "trust_gate": {"enabled": gate}},
+           "estimators": [{"type": "custom", "name": "wild", "class_path": "wild_estimator:Wild"}],
+           "trajectory": {"type": "lissajous", "center_m": [0, 0, 1], "amplitude_m": [1, 0.6, 0.2],
+                          "frequency_hz": [0.2, 0.4, 0.3]},
+           "simulation": {"duration_s": 1.0}, "logging": {"rerun": False}}
+    flight = Flight(parse_scenario(raw))
+    result = flight.run()
+    assert flight.path == "python"  # a user's estimator flies the Python path
+    if gate:
+        assert result.diverged_reason is None
+        summary = result.estimators["wild"]["trust_gate"]
+        assert summary["first_trusted_s"] == pytest.approx(0.2, abs=2e-3) and summary["held_updates"] >= 199
+        used = result.log["w2_hat_kg_m2"]
+        np.testing.assert_array_equal(used[result.log["t_s"] < 0.19], np.broadcast_to(I0, used[result.log["t_s"] < 0.19].shape))
+    else:
+        assert result.diverged_reason is not None and "trust_gate" not in result.estimators["wild"]
