@@ -61,6 +61,7 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
     warn_numbers = b.warning[:, :, 0]  # a view of the batch's live counters
     args = plan.period_args()[2:]  # the same arrays every period (refilled in place)
     ids = np.flatnonzero(active)  # the flights still flying: recomputed when one ends
+    j, flight_refs = -1, refs[0][None]
     with np.errstate(all="ignore"):
         for k in range(bf.n_updates):
             if len(ids) == 0:
@@ -70,13 +71,18 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
                 plan.true_values[:] = np.concatenate([io.true_mass[:, None], io.true_diag, io.true_com], axis=1)
             for s in plan.streams:
                 s.ensure()
-            j = int(np.searchsorted(ref_t, t)) if ref_t[0] <= t else -1
-            if j < 0 or j >= block or ref_t[j] != t:  # the next block of periods' references (and its end)
-                D.period_starts(t, block, steps, h, ref_t)
-                for u, traj in enumerate(unique):
-                    refs[u] = traj.sample_rows(ref_t)[:, 1:]
-                j = 0
-            ref_row[:] = refs[traj_index, j]
+            if j + 1 < block and ref_t[j + 1] == t:  # the next row of the block (nearly every period)
+                j += 1
+            else:
+                j = int(np.searchsorted(ref_t, t)) if ref_t[0] <= t else -1
+                if j < 0 or j >= block or ref_t[j] != t:  # the next block of periods' references (and its end)
+                    D.period_starts(t, block, steps, h, ref_t)
+                    for u, traj in enumerate(unique):
+                        refs[u] = traj.sample_rows(ref_t)[:, 1:]
+                    j = 0
+                # Each flight's rows of the block (its trajectory's), taken once per block.
+                flight_refs = refs[traj_index] if len(unique) > 1 else refs[0][None]
+            ref_row[:] = flight_refs[:, j]
             tvec[:] = clock
             plan.fault[:] = 0
             status = D.period(k, tvec, qpos, qvel, act, ctrl, xfrc, sensordata, plan.idx, plan.lim, ref_row, *args)
@@ -89,13 +95,16 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
                 rec.log_row(plan.values[:, plan.col_src], active)
             if len(ids) == 0:
                 break
-            updates[ids] += 1
+            if len(ids) == n:
+                updates += 1
+            else:
+                updates[ids] += 1
             w0 = time.perf_counter()
             b.step(None if len(ids) == n else ids, nstep=steps)  # None: all, without validating ids
             ENGINE_WALL_S[0] += time.perf_counter() - w0
             t_end = float(clock[ids[0]])
             if ref_t[j + 1] == t_end:  # the block's next row (every period but after a clock surprise)
-                ref_end = refs[traj_index, j + 1, 0:3] if len(unique) > 1 else np.broadcast_to(refs[0, j + 1, 0:3], (n, 3))
+                ref_end = flight_refs[:, j + 1, 0:3] if len(unique) > 1 else np.broadcast_to(refs[0, j + 1, 0:3], (n, 3))
             else:
                 ref_end = np.stack([unique[traj_index[i]](t_end).pos_m for i in range(n)]) if len(unique) > 1 \
                     else np.broadcast_to(unique[0](t_end).pos_m, (n, 3))
