@@ -269,11 +269,13 @@ sys.path.insert(0, sys.argv[1])
 from test_sim import _scenario
 from test_compiled import REALISM, ZOO
 from quadadapt.sim.flight import Flight
-s = _scenario(estimators=ZOO[:3], simulation={"duration_s": 0.06}, rotors={"mode": "limited", "tau_m_s": 0.02},
-              **REALISM["all"])
+# 0.15 s: past the gyro-bias event at 0.12 s; RLS steers, through the trust gate (held, then open).
+s = _scenario(estimators=ZOO[:3], simulation={"duration_s": 0.15}, rotors={"mode": "limited", "tau_m_s": 0.02},
+              controller={"estimator": "rls"}, **REALISM["all"])
 f = Flight(s, path=sys.argv[2])
 r = f.run()
-print(json.dumps({"path": f.path, "log": {k: v.tolist() for k, v in r.log.items()}}))
+print(json.dumps({"path": f.path, "log": {k: v.tolist() for k, v in r.log.items()},
+                  "gate": r.estimators["rls"].get("trust_gate")}))
 """
 
 
@@ -292,6 +294,7 @@ def test_the_interpreted_driver_gives_the_compiled_numbers(tmp_path):
         out[jit] = json.loads(run.stdout.strip().splitlines()[-1])
     assert out["0"]["path"] == out["1"]["path"] == "compiled"
     assert out["0"]["log"] == out["1"]["log"]
+    assert out["0"]["gate"] == out["1"]["gate"] and out["0"]["gate"]["held_updates"] > 0
 
 
 @pytest.mark.parametrize("trajectory", [
