@@ -76,8 +76,6 @@ def kernel(fn: F) -> F:
     return _numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
 
 
-
-
 def _zeros(shape):
     import numpy as np
     return np.zeros(shape)

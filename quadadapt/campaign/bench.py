@@ -190,7 +190,8 @@ def engine_floor_flying(model: mujoco.MjModel, result: Any) -> float:
         return math.nan
     cmd = log.get("thrust_applied_n", log.get("thrust_cmd_n", log["rotor_thrust_n"]))
     data = mujoco.MjData(model)
-    q0, v0, rotors, acts = v.qpos_adr, v.qvel_adr, np.asarray(v.rotor_ids), v.rotor_act_adr
+    q0, v0, rotors = v.qpos_adr, v.qvel_adr, np.asarray(v.rotor_ids)
+    acts = None if v.rotor_act_adr is None else np.asarray(v.rotor_act_adr)
     per_row = sc.steps_per_control * sc.controls_per_log
     left, wall = result.physics_steps, 0.0
     for k in range(len(log["t_s"])):
@@ -199,7 +200,7 @@ def engine_floor_flying(model: mujoco.MjModel, result: Any) -> float:
         data.qpos[q0:q0 + 3], data.qpos[q0 + 3:q0 + 7] = log["pos_m"][k], log["quat_wxyz"][k]
         data.qvel[v0:v0 + 3], data.qvel[v0 + 3:v0 + 6] = log["vel_m_s"][k], log["nu_rad_s"][k]
         if acts is not None:
-            data.act[np.asarray(acts)] = log["rotor_thrust_n"][k]
+            data.act[acts] = log["rotor_thrust_n"][k]
         data.ctrl[rotors] = cmd[k]
         n = min(per_row, left)
         w0 = time.perf_counter()

@@ -18,7 +18,7 @@ from quadadapt.control.xp import ARRAY, FLOAT
 from quadadapt.disturbances.wind import ConstantWind, DiscreteGust, DrydenTurbulence, WindField
 from quadadapt.estimators.base import Estimator
 from quadadapt.estimators.gate import TrustGate, TrustGateParams
-from quadadapt.estimators.guard import Guarded
+from quadadapt.estimators.guard import unguarded
 from quadadapt.estimators.paper import PaperLaw, PaperLawParams
 from quadadapt.estimators.zoo import ZOO
 from quadadapt.events import plant as event_plant
@@ -91,18 +91,25 @@ def law_gains(scenarios: Sequence[Scenario], xp=FLOAT) -> ControlLawGains:
     )
 
 
+def projection_box(scenarios: Sequence[Scenario], sections: Sequence) -> tuple[list, list]:
+    """Per flight, the paper's law's projection box (kg·m², (3,) each): ``sections``'
+    projection scales × the nominal inertia (the paper's law and the trust gate both use it)."""
+    nominal = [np.array(s.vehicle.nominal.inertia_kg_m2) for s in scenarios]
+    return ([n * x.projection.inertia_min_scale for n, x in zip(nominal, sections)],
+            [n * x.projection.inertia_max_scale for n, x in zip(nominal, sections)])
+
+
 def paper_params(scenarios: Sequence[Scenario], xp=FLOAT, sections: Sequence | None = None) -> PaperLawParams:
     """The paper's law as the controller section configures it (the control-role estimator), or
     as ``sections`` (one PaperEstimatorSection per flight) configure a shadow copy."""
     c = [s.controller for s in scenarios] if sections is None else list(sections)
-    nominal = [np.array(s.vehicle.nominal.inertia_kg_m2) for s in scenarios]
+    lower, upper = projection_box(scenarios, c)
     first = c[0]
     adapt = scenarios[0].controller.variant == "adaptive" if sections is None else True
     return PaperLawParams(
         gamma1=_stack([x.gamma1 for x in c], xp), gamma2=_stack([x.gamma2 for x in c], xp), law=first.law,
         adapt=adapt, projection=first.projection.enabled,
-        inertia_min_kg_m2=_vec([n * x.projection.inertia_min_scale for n, x in zip(nominal, c)], xp),
-        inertia_max_kg_m2=_vec([n * x.projection.inertia_max_scale for n, x in zip(nominal, c)], xp),
+        inertia_min_kg_m2=_vec(lower, xp), inertia_max_kg_m2=_vec(upper, xp),
         w1_bound=_stack([x.projection.w1_bound for x in c], xp), pause_on_saturation=first.pause_on_saturation,
         sigma_1_s=first.robust.sigma_1_s, e_mod_gain=first.robust.e_mod_gain,
         dead_zone_rad_s=first.robust.dead_zone_rad_s, consistent_projection=first.projection.consistent,
@@ -190,15 +197,13 @@ def trust_gate(scenarios: Sequence[Scenario], control: Estimator) -> TrustGate |
     (estimators/gate.py), or None (the paper's law, or controller.trust_gate.enabled false)."""
     first = scenarios[0]
     section = first.controller.trust_gate
-    inner = control.inner if isinstance(control, Guarded) else control
-    if isinstance(inner, PaperLaw) or not section.enabled:
+    if isinstance(unguarded(control), PaperLaw) or not section.enabled:
         return None
     starts = [s.initial_estimates() for s in scenarios]
-    nominal = [np.array(s.vehicle.nominal.inertia_kg_m2, dtype=float) for s in scenarios]
-    lo = np.stack([n * s.controller.projection.inertia_min_scale for n, s in zip(nominal, scenarios)])
-    hi = np.stack([n * s.controller.projection.inertia_max_scale for n, s in zip(nominal, scenarios)])
+    lower, upper = projection_box(scenarios, [s.controller for s in scenarios])
     params = TrustGateParams(enabled=True, ci95_rel_max=section.ci95_rel_max)
-    return TrustGate(len(scenarios), params, np.stack([w for w, _ in starts]), np.stack([i for _, i in starts]), lo, hi)
+    return TrustGate(len(scenarios), params, np.stack([w for w, _ in starts]), np.stack([i for _, i in starts]),
+                     np.stack(lower), np.stack(upper))
 
 
 def starting_estimates(scenario: Scenario, truth: GroundTruth) -> tuple[np.ndarray, np.ndarray]:

@@ -95,13 +95,14 @@ class TrustGate:
         self.params[:, GP_HI:GP_HI + 3] = np.broadcast_to(np.asarray(upper_kg_m2, dtype=float), (n, 3))
         self.params[:, GP_CI_REL] = params.ci95_rel_max
         self._t = np.zeros(n)
+        self._all = np.ones(n, dtype=bool)
 
     def apply(self, t: float, ans: np.ndarray, active: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """(W1, inertia) (N, 3) for the law at ``t`` from the estimator's answer rows ``ans``."""
         n = self.state.shape[0]
         self._t[:] = t
         w1, w2 = np.empty((n, 3)), np.empty((n, 3))
-        gate_update(self.state, self.params, self._t, ans, w1, w2, np.ones(n, dtype=bool) if active is None else active)
+        gate_update(self.state, self.params, self._t, ans, w1, w2, self._all if active is None else active)
         return w1, w2
 
     def summary(self, j: int = 0) -> dict[str, Any]:

@@ -208,6 +208,11 @@ def fmt(values: tuple, row: int | None = None) -> str:
 OPTIONAL = ("ci95_kg_m2", "products_kg_m2", "torque_bias_nm")
 
 
+def unguarded(est: Any) -> Any:
+    """The estimator behind a guard (or the estimator itself)."""
+    return est.inner if isinstance(est, Guarded) else est
+
+
 class Guarded:
     """An estimator behind a guard (see the module docstring for the rule). ``role``:
     ``control`` (faults raise :class:`EstimatorFault`) or ``shadow`` (faults mark it failed).

@@ -30,7 +30,7 @@ from quadadapt.plant.vehicle import Vehicle
 from quadadapt.config import Scenario
 from quadadapt.sim import compiled
 from quadadapt.sim.compiled import single as compiled_single
-from quadadapt.estimators.guard import EstimatorFault, Guarded, finite_components, fmt, watch_sigint
+from quadadapt.estimators.guard import EstimatorFault, Guarded, finite_components, fmt, unguarded, watch_sigint
 from quadadapt.sim.loop import ControlLoop, Fault, control_callback, guard_estimators  # noqa: F401  (control_callback: public here)
 from quadadapt.sim.monitor import divergence_reason
 from quadadapt.sim import plant_io
@@ -93,7 +93,7 @@ def estimator_answers(control, shadows, j: int = 0, fault=None, gate=None) -> di
             entry[key] = None if value is None else row(value)
         # The CoM (regression estimators' com option): rz is NaN by design (not observable from
         # thrust), so it is read past the guard's finiteness check.
-        inner = est.inner if isinstance(est, Guarded) else est
+        inner = unguarded(est)
         for key in ("com_m", "com_ci95_m"):
             fn = getattr(inner, key, None)
             value = fn() if fn is not None else None

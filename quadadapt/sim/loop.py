@@ -18,7 +18,7 @@ from quadadapt.control.law import ControlLaw, ControlStep
 from quadadapt.control.mixer import MIX_ROWS
 from quadadapt.estimators.base import ANS_CI95, ANS_INERTIA, ANS_W1, ANS_WIDTH, Estimator, RateSignals, as_rows, from_rows
 from quadadapt.estimators.gate import TrustGate
-from quadadapt.estimators.guard import EstimatorFault, Guarded, finite_components, fmt, guard, nonfinite_rows
+from quadadapt.estimators.guard import EstimatorFault, finite_components, fmt, guard, nonfinite_rows, unguarded
 from quadadapt.estimators.paper import PaperLaw
 from quadadapt.sim.recorder import Recorder
 
@@ -120,8 +120,7 @@ class ControlLoop:
         """The control-role estimator's answer rows (N, ANS_WIDTH) for the gate: a stage-form
         estimator's own (what the compiled path reads), else W1, inertia and 95 % interval."""
         n = self.gate.state.shape[0]
-        inner = self.control.inner if isinstance(self.control, Guarded) else self.control
-        ans = getattr(inner, "_ans", None)
+        ans = getattr(unguarded(self.control), "_ans", None)
         if isinstance(ans, np.ndarray) and ans.ndim == 2 and ans.shape[1] == ANS_WIDTH and ans.shape[0] in (1, n):
             return np.ascontiguousarray(np.broadcast_to(ans, (n, ANS_WIDTH)))
         rows = np.full((n, ANS_WIDTH), np.nan)

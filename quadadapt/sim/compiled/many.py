@@ -104,10 +104,9 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
             ENGINE_WALL_S[0] += time.perf_counter() - w0
             t_end = float(clock[ids[0]])
             if ref_t[j + 1] == t_end:  # the block's next row (every period but after a clock surprise)
-                ref_end = flight_refs[:, j + 1, 0:3] if len(unique) > 1 else np.broadcast_to(refs[0, j + 1, 0:3], (n, 3))
+                ref_end = np.broadcast_to(flight_refs[:, j + 1, 0:3], (n, 3))
             else:
-                ref_end = np.stack([unique[traj_index[i]](t_end).pos_m for i in range(n)]) if len(unique) > 1 \
-                    else np.broadcast_to(unique[0](t_end).pos_m, (n, 3))
+                ref_end = np.stack([unique[traj_index[i]](t_end).pos_m for i in range(n)])
             # The compiled pre-check (conservative), then the exact test on the flights it flags,
             # with the numbers the numpy pre-check gives (sim/monitor.py; per row, so the same).
             if D.suspects_batch(qpos, qvel, warn_numbers, plan.idx, plan.lim, ref_end, active, flagged):

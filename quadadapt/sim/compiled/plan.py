@@ -15,7 +15,7 @@ import numpy as np
 from quadadapt.control.law import STEP_WIDTH
 from quadadapt.estimators.base import SIG_WIDTH, KernelEstimator
 from quadadapt.estimators.gate import G_WIDTH, GP_WIDTH
-from quadadapt.estimators.guard import Guarded
+from quadadapt.estimators.guard import unguarded
 from quadadapt.disturbances.wind import WindBatch
 from quadadapt.estimators.paper import PaperLaw
 from quadadapt.plant.vehicle import BODY
@@ -24,17 +24,12 @@ from quadadapt.sensors.stage import RealisticSensors
 from quadadapt.sim.compiled import driver as D
 
 
-def inner(est: Any) -> Any:
-    """The estimator behind a guard (or the estimator itself)."""
-    return est.inner if isinstance(est, Guarded) else est
-
-
 def kernel_estimator(est: Any) -> bool:
     """A built-in stage-form estimator whose arithmetic is all in its kernels: exactly one of
     the built-in classes (a subclass may override what the kernels do), not patched."""
     from quadadapt.estimators.paper import PaperLaw
     from quadadapt.estimators.zoo import ZOO
-    e = inner(est)
+    e = unguarded(est)
     builtin = type(e) is PaperLaw or type(e) in ZOO.values()
     return builtin and isinstance(e, KernelEstimator) and e.KIND != 0 and not {"update", "reset"} & set(vars(e))
 
@@ -137,7 +132,7 @@ def _calm_wind(n: int, dt_s: float) -> WindBatch:
 
 def estimator_rows(est: Any) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """(KIND, state, params, answers) of a stage-form estimator (behind its guard or not)."""
-    e = inner(est)
+    e = unguarded(est)
     params = e.param_rows if isinstance(e, PaperLaw) else e.params
     return e.KIND, e.state, params, e._ans
 
@@ -161,7 +156,7 @@ def build_plan(n: int, vehicle: Any, io: Any, rec: Any, scenario: Any, law: Any,
     idx[D.I_SENSORS], idx[D.I_WIND] = int(sensors is not None), int(winds is not None)
     delay = io.actuation if io is not None else None
     idx[D.I_DELAY] = 0 if delay is None else delay.k
-    control = inner(control_est)
+    control = unguarded(control_est)
     idx[D.I_LYAPUNOV] = int(isinstance(control, PaperLaw) and "lyapunov_v" in rec.columns)
     idx[D.I_GATE] = int(gate is not None)
     sim = scenario.simulation
@@ -174,7 +169,7 @@ def build_plan(n: int, vehicle: Any, io: Any, rec: Any, scenario: Any, law: Any,
     lim[D.L_DT] = scenario.control_dt_s
     ests = [control_est, *shadows]
     for est in ests:
-        e = inner(est)
+        e = unguarded(est)
         if isinstance(e, PaperLaw) and e.n_flights < n:  # one shared row until the first update (as in Python)
             e._fit(np.zeros(n))
     rows = [estimator_rows(e) for e in ests]
