@@ -122,10 +122,13 @@ seeds:
 # the constant torque-bias term (a CoM offset is in the suite). A user's class: "module:Class" or
 # {type: custom, name: NAME, class_path: module:Class, params: {...}}.
 # The first entry is the recommended configuration (config/schema.py RECOMMENDED_ESTIMATOR; what
-# `type: recommended` resolves to, written out so that the suite's size scaling sees an iv entry
-# and scales its row_std_nm; tests/test_change_detection.py checks the two agree).
+# `type: recommended` resolves to, written out so that the suite's size scaling sees an rls entry
+# and scales its row_std_nm; tests/test_change_detection.py checks the two agree). The second,
+# iv-shift, is the preset before the triangle form (the shifted-instrument IV), kept for the
+# comparison.
 estimators:
-  - {type: iv, name: recommended, torque: lagged, com: true, ci_hac: true, cusum_threshold: 16.0, instrument_shift_periods: 1}
+  - {type: rls, name: recommended, form: triangle, window_s: 0.05, torque: lagged, com: true, ci_hac: true, cusum_threshold: 16.0}
+  - {type: iv, name: iv-shift, torque: lagged, com: true, ci_hac: true, cusum_threshold: 16.0, instrument_shift_periods: 1}
   - {type: rls, torque: lagged, bias: true}
   - {type: iv, torque: lagged, bias: true}
   - {type: composite, torque: lagged, bias: true}

@@ -73,6 +73,15 @@ def _err_pct(track: np.ndarray, k: int, truth: np.ndarray) -> np.ndarray:
     return np.abs(track[k] / truth - 1.0).max(axis=1) * 100.0
 
 
+class TriangleRLS(RLSEstimator):
+    """RLS on the triangle form with the calibrated interval (the recommended preset's core)."""
+
+    name = "rls-triangle"
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(form="triangle", ci_hac=True, **kwargs)
+
+
 K_AFTER = int(round((STEP_S + 1.5) / DT_S)) - 1  # the last period 1.5 s after the step
 
 
@@ -82,7 +91,7 @@ def stepped():
     return simulate(200, 8.0, seed=7, noise_nm=3e-4)
 
 
-@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator])
+@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator, TriangleRLS])
 def test_step_detected_and_reconverged(stepped, cls):
     """Every flight alarms within 0.75 s of the step (measured: 0.2-0.5 s); 1.5 s after it the
     estimate is within 2 % of the new truth on every axis of every flight (measured: max 0.7 %
@@ -114,7 +123,7 @@ def change_free():
     return simulate(200, 20.0, seed=9, step_s=None, noise_nm=1e-3)
 
 
-@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator])
+@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator, TriangleRLS])
 def test_no_false_alarm_on_200_change_free_flights(change_free, cls):
     """No alarm in 200 × 20 s at the default threshold (a false-alarm rate below 1/4000 s, as
     an upper bound with zero seen: < 3/(200·20 s) at 95 %), and with no alarm the test changes
@@ -236,16 +245,15 @@ def test_change_kernels_interpreted_give_the_compiled_numbers():
 
 
 # ---------------------------------------------------------------------------- the recommended configuration
-def test_recommended_preset_resolves_to_the_iv_with_every_real_vehicle_option():
+def test_recommended_preset_resolves_to_the_triangle_rls_with_every_real_vehicle_option():
     from quadadapt.config.build import _zoo_estimator
 
     sc = _zoo(type="recommended")
     sec = sc.estimators[0]
-    assert (sec.type, sec.name, sec.torque, sec.com, sec.ci_hac, sec.cusum_threshold, sec.instrument_shift_periods) == \
-        ("iv", "recommended", "lagged", True, True, CUSUM_THRESHOLD, 1)
+    assert (sec.type, sec.name, sec.form, sec.window_s, sec.torque, sec.com, sec.ci_hac, sec.cusum_threshold) == \
+        ("rls", "recommended", "triangle", 0.05, "lagged", True, True, CUSUM_THRESHOLD)
     est = _zoo_estimator(sec, sc)
-    assert isinstance(est, IVEstimator) and est.tau_motor_s == sc.rotors.tau_m_s
-    assert est.instrument_shift_periods == 1
+    assert type(est) is RLSEstimator and est.tau_motor_s == sc.rotors.tau_m_s and est.form == "triangle"
     override = _zoo(type="recommended", name="rec2", window_s=0.1, cusum_threshold=None).estimators[0]
     assert (override.name, override.window_s, override.cusum_threshold, override.com) == ("rec2", 0.1, None, True)
 
@@ -284,10 +292,11 @@ def test_update_cost_of_the_recommended_configuration():
                                 (tau[k, :, 0], tau[k, :, 1], tau[k, :, 2]), np.zeros(n, dtype=bool),
                                 np.full(n, 3.0)), n, sig[k])
     cost = {}
-    configs = {"iv": {}, "recommended": dict(com=True, ci_hac=True, tau_motor_s=0.02, cusum_threshold=CUSUM_THRESHOLD,
-                                             instrument_shift_periods=1)}
-    for name, kw in configs.items():
-        est = IVEstimator(**kw)
+    configs = {"iv": lambda: IVEstimator(),
+               "recommended": lambda: RLSEstimator(form="triangle", com=True, ci_hac=True, tau_motor_s=0.02,
+                                                   cusum_threshold=CUSUM_THRESHOLD)}
+    for name, make in configs.items():
+        est = make()
         upd, ans = type(est).update_kernel, type(est).answer_kernel
         out, act = np.zeros((n, ANS_WIDTH)), np.ones(n, dtype=bool)
         best = np.inf

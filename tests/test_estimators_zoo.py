@@ -57,7 +57,7 @@ def clean_data():
 # ---------------------------------------------------------------------------------------------
 # RLS is batch least squares
 # ---------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("form", ["window", "filter"])
+@pytest.mark.parametrize("form", ["window", "filter", "triangle"])
 def test_rls_without_forgetting_equals_batch_least_squares(form):
     data = simulate(tensor(products=PRODUCTS), dt_s=0.005, duration_s=6.0, seed=2, bias_nm=BIAS_NM,
                     torque_report_noise_nm=1e-3)

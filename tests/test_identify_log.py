@@ -433,10 +433,13 @@ def test_on_log15_the_rate_prediction_as_the_docs_say():
     assert b["hold_rms_rad_s"]["10 ms"][2] < min(sets[k]["rms_rad_s"]["10 ms"][2] for k in sets)
 
 
-def test_the_recommended_entry_on_a_log_takes_the_stages_torque_and_no_change_test(tmp_path):
+def test_the_recommended_entry_on_a_log_is_the_log_recipe(tmp_path):
+    """On a log the preset's name flies LOG_RECOMMENDED: the shifted-instrument IV with the
+    stage's torque and no change test (results/identify_log.py says why)."""
     start = il.starting_estimate(VEHICLE)
     (entry,) = il.estimator_entries("recommended", start)
-    assert entry["type"] == "recommended" and entry["torque"] == "commanded" and entry["cusum_threshold"] is None
+    assert (entry["type"], entry["name"], entry["instrument_shift_periods"], entry["com"]) == ("iv", "recommended", 1, True)
+    assert entry["torque"] == "commanded" and entry["cusum_threshold"] is None
     assert entry["row_std_nm"] < 1e-4  # scaled to the Crazyflie
     path = tmp_path / "e.yaml"
     path.write_text("- {type: recommended, name: mine, torque: lagged}\n- {type: recommended, name: two, row_std_nm: 0.002}\n")

@@ -516,7 +516,7 @@ class RLSEstimatorSection(_RegressionOptions):
 
     type: Literal["rls"] = "rls"
     name: SafeName = RLSEstimator.name
-    form: Choice("window", "filter") = declared(RLSEstimator, "form")
+    form: Choice("window", "filter", "triangle") = declared(RLSEstimator, "form")
     window_s: Num(ge=1e-4, le=100) = declared(RLSEstimator, "window_s")
     forgetting_time_s: Num(gt=0, le=1e6) | None = declared(RLSEstimator, "forgetting_time_s")
     cov_trace_max: Num(gt=0, le=1e12) | None = declared(RLSEstimator, "cov_trace_max")
@@ -659,21 +659,24 @@ def _unique_names(estimators: tuple) -> tuple:
 
 
 # The recommended configuration for a real vehicle (docs/estimation.md leads with it): a named
-# preset that the schema resolves into an IV section with these options; any option given beside
-# ``type: recommended`` replaces the preset's. Why each: the IV is unbiased under gyro noise, and
-# its shifted instrument (the same window one sample earlier, estimators/iv.py) stays strongly
-# correlated with the regressor on slow paths and on a real vehicle's fast ones, where the
-# earlier window's head does not; the lag model and the CoM are what a real vehicle's torque
-# holds, ci_hac calibrates the interval, the change test re-converges after a payload drop
-# (estimators/rls.py).
+# preset that the schema resolves into an RLS section with these options; any option given beside
+# ``type: recommended`` replaces the preset's. Why each: the triangle form (estimators/regression.py)
+# averages the gyro noise out of the regressor, so least squares is no longer attenuated by it
+# (at 1 kHz and 50 ms, 50 samples per half: the errors-in-variables bias falls fifty-fold) and
+# needs no instrument; the lag model and the CoM are what a real vehicle's torque holds; ci_hac
+# calibrates the interval (its lag-1 term is the triangle's overlap); the change test
+# re-converges after a payload drop (estimators/rls.py). Measured against the shifted-instrument
+# IV that was the preset before (the standard benchmark, docs/estimation.md): ten times closer
+# under the realistic IMU, and the change test now alarms on the real-vehicle case. On a recorded
+# log, identify-log flies its own recipe (results/identify_log.py LOG_RECOMMENDED).
 RECOMMENDED = "recommended"
-RECOMMENDED_ESTIMATOR: dict[str, Any] = {"type": "iv", "name": RECOMMENDED, "torque": "lagged", "com": True,
-                                         "ci_hac": True, "cusum_threshold": CUSUM_THRESHOLD,
-                                         "instrument_shift_periods": 1}
+RECOMMENDED_ESTIMATOR: dict[str, Any] = {"type": "rls", "name": RECOMMENDED, "form": "triangle", "window_s": 0.05,
+                                         "torque": "lagged", "com": True, "ci_hac": True,
+                                         "cusum_threshold": CUSUM_THRESHOLD}
 
 
 def resolve_preset(entry: Any) -> Any:
-    """An estimators entry with ``type: recommended`` as the IV section it stands for (other
+    """An estimators entry with ``type: recommended`` as the RLS section it stands for (other
     entries as they are)."""
     if isinstance(entry, Mapping) and entry.get("type") == RECOMMENDED:
         return {**RECOMMENDED_ESTIMATOR, **{k: v for k, v in entry.items() if k != "type"}}
@@ -896,11 +899,12 @@ class Scenario(_Record):
                 continue
             at = f"estimators[{i}]"
             periods = max(1, int(round(e.window_s / dt)))  # what the regression's window form counts
-            if e.type == "iv" and periods < 2:
-                return (f"{at}.window_s", f"the IV estimator needs windows of at least two control periods "
+            if (e.type == "iv" or e.form == "triangle") and periods < 2:
+                who = "the IV estimator" if e.type == "iv" else "form 'triangle'"
+                return (f"{at}.window_s", f"{who} needs windows of at least two control periods "
                                           f"({2 * dt:g} s at {self.simulation.control_rate_hz:g} Hz), got {e.window_s:g} s")
-            span = periods * dt if e.form == "window" else dt
-            what = f"one regression point ({span:g} s, the {'window' if e.form == 'window' else 'control period'})"
+            span = dt if e.form == "filter" else periods * dt
+            what = f"one regression point ({span:g} s, the {'control period' if e.form == 'filter' else 'window'})"
             t_forget = e.forgetting_time_s
             if t_forget is not None and t_forget < span:
                 return (f"{at}.forgetting_time_s", f"{t_forget:g} s is shorter than {what}: each point would keep only "

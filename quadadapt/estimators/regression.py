@@ -27,7 +27,7 @@ the *momentum increment* form, exact up to the quadrature of the gyroscopic term
 
 where A(·) holds the rate increments and B(ν) the quadratic products (pp, qq, rr, qr, pr, pq),
 integrated by the trapezoid rule over the two samples (local error O(dt³)). Every linear
-combination of valid increment equations is valid, so the two *forms* offered here are both exact
+combination of valid increment equations is valid, so the three *forms* offered here are all exact
 in the same sense:
 
 - ``"filter"``: the increments are passed through the discrete first-order filter
@@ -36,6 +36,23 @@ in the same sense:
 - ``"window"``: the increments are summed over disjoint windows of ``window_s`` and divided by the
   window length, one point per window (the integrated momentum form; with white torque errors the
   points are independent, which is what an honest covariance needs).
+- ``"triangle"``: the period equations weighted by a triangle of half-width ``window_s`` (m
+  periods: weights 1/m, 2/m, …, 1, …, 1/m over 2m − 1 periods), one point per m periods, divided
+  by the weighted length m·dt. The triangle is the box convolved with itself: the point is the
+  mean of the m window-form points whose windows start at each of m consecutive periods, so it is
+  as exact as they are. What it changes is where the gyro noise enters: the window form's rate
+  increment holds the noise of its two end samples only, (n_end − n_start)/W, the triangle's
+  every sample of its span with weight ±1/m, i.e. the difference of two m-sample means of the
+  noise, √m times smaller (at 1 kHz and m = 100, ten-fold). Errors in variables attenuate least
+  squares by var(noise in Φ)/var(Φ), so that bias falls m-fold, to below 0.1 % on the realistic
+  IMU with m = 100, and plain RLS needs no instrument. Consecutive points share half their span:
+  under white torque errors their residuals correlate at lag 1 only (ρ = 1/4; −1/2 for the gyro
+  noise's part), which the ``ci_hac`` interval's Newey–West lag-1 term covers exactly. The
+  points lag their window by one window (the point completed at the end of window k spans
+  windows k − 1 and k). Streaming: each period adds its increments with weight (u + 1)/m to
+  RS_ACC (the rising half of the point that starts with this window) and (m − 1 − u)/m to
+  RS_FALL (the falling half of the point that started with the previous one), u the period's
+  index in the window.
 
 Both are normalised so y is a torque (N·m) and Φ has units of rad/s² (rate-squared columns in
 (rad/s)², the bias column dimensionless).
@@ -71,10 +88,15 @@ Regression state, one float64 row of REG_WIDTH per flight (``reg_state``):
     RS_SPAN      26     the time the last point summarises, s (the window's length, or dt_s)
     RS_THRUST_PREV 27   collective thrust held over the period that just ended, N
     RS_THRUST_LAG  28   modelled rotor thrust at the previous sample (lag option), N
+    RS_FALL      29:43  triangle form: the current window's periods weighted for the point that
+                        ends with it (falling weights); RS_ACC holds the rising ones
+    RS_RISE_PREV 43:57  triangle form: the previous window's rising sums (the first half of the
+                        point completed at the end of this window)
+    RS_HAVE_RISE 57     1.0 once RS_RISE_PREV holds a whole window
 
 Regression parameters, one float64 row of REG_P per flight (``reg_params``):
 
-    RP_FORM      0      0.0 filter form, 1.0 window form
+    RP_FORM      0      0.0 filter form, 1.0 window form, 2.0 triangle form
     RP_RATE      1      λ of the filter form, 1/s
     RP_WINDOW    2      window length of the window form, s
     RP_LAG       3      1.0: model the rotor lag with RP_TAU_MOTOR; 0.0: commanded torque as is
@@ -146,13 +168,17 @@ PRIM_THRUST = 13
 # Regression state row (see the module docstring).
 RS_HAVE, RS_NU_PREV, RS_TAU_PREV, RS_TAU_LAG, RS_COUNT, RS_POINTS, RS_ACC, RS_SPAN = 0, 1, 4, 7, 10, 11, 12, 26
 RS_THRUST_PREV, RS_THRUST_LAG = 27, 28
-REG_WIDTH = 29
+RS_FALL, RS_RISE_PREV, RS_HAVE_RISE = 29, 43, 57  # the triangle form's two more sums and their flag
+REG_WIDTH = 58
 
 # Regression parameter row.
 RP_FORM, RP_RATE, RP_WINDOW, RP_LAG, RP_TAU_MOTOR, RP_PRODUCTS, RP_BIAS, RP_NPAR, RP_COM = range(9)
 REG_P = 9
 
 COM_PRIOR_STD_M = 0.02  # default prior std of each CoM coordinate, m (a 2 cm offset is a poorly built vehicle)
+
+#: the regression forms, in the order of their RP_FORM codes (module docstring)
+FORMS = ("filter", "window", "triangle")
 
 # regression_point's answers.
 NO_POINT, POINT, POINT_HEAD = 0, 1, 2
@@ -279,6 +305,30 @@ def regression_step(st: np.ndarray, i: int, s0: int, pr: np.ndarray, p0: int, si
             st[i, s0 + RS_POINTS] += 1.0
             st[i, s0 + RS_SPAN] = dt_s
             result = POINT
+        elif pr[i, p0 + RP_FORM] == 2.0:
+            periods = max(1, _round_half_even(pr[i, p0 + RP_WINDOW] / dt_s))
+            u = st[i, s0 + RS_COUNT]
+            rise, fall = (u + 1.0) / periods, (periods - 1.0 - u) / periods
+            for j in range(N_PRIMITIVES):
+                st[i, s0 + RS_ACC + j] = st[i, s0 + RS_ACC + j] + rise * inc[j]
+                st[i, s0 + RS_FALL + j] = st[i, s0 + RS_FALL + j] + fall * inc[j]
+            if u + 1.0 >= periods:
+                if st[i, s0 + RS_HAVE_RISE] != 0.0:
+                    span = st[i, s0 + RS_RISE_PREV + PRIM_ONE] + st[i, s0 + RS_FALL + PRIM_ONE]
+                    for j in range(N_PRIMITIVES):
+                        prim[j] = (st[i, s0 + RS_RISE_PREV + j] + st[i, s0 + RS_FALL + j]) / span
+                    regressor_row_com(prim, products, bias, com, phi, y)
+                    st[i, s0 + RS_POINTS] += 1.0
+                    st[i, s0 + RS_SPAN] = span
+                    result = POINT
+                for j in range(N_PRIMITIVES):
+                    st[i, s0 + RS_RISE_PREV + j] = st[i, s0 + RS_ACC + j]
+                    st[i, s0 + RS_ACC + j] = 0.0
+                    st[i, s0 + RS_FALL + j] = 0.0
+                st[i, s0 + RS_HAVE_RISE] = 1.0
+                st[i, s0 + RS_COUNT] = 0.0
+            else:
+                st[i, s0 + RS_COUNT] = u + 1.0
         else:
             count = st[i, s0 + RS_COUNT] + 1.0
             periods = max(1, _round_half_even(pr[i, p0 + RP_WINDOW] / dt_s))
@@ -506,8 +556,8 @@ def check_regression(form: str, filter_rate_1_s: float, window_s: float, tau_mot
     if com and products and bias:
         raise ValueError("com: the CoM with products and bias needs 11 parameters (at most 9): drop bias "
                          "(the CoM and the bias both model a static torque)")
-    if form not in ("filter", "window"):
-        raise ValueError(f"regression form must be 'filter' or 'window', not {form!r}")
+    if form not in FORMS:
+        raise ValueError(f"regression form must be one of {', '.join(map(repr, FORMS))}, not {form!r}")
     if filter_rate_1_s <= 0 or window_s <= 0:
         raise ValueError("filter_rate_1_s and window_s must be positive")
     if tau_motor_s is not None and tau_motor_s <= 0:
@@ -519,7 +569,7 @@ def regression_params(form: str, filter_rate_1_s: float, window_s: float, tau_mo
     """The (REG_P,) parameter row of a regression (options checked by :func:`check_regression`)."""
     check_regression(form, filter_rate_1_s, window_s, tau_motor_s, products, bias, com)
     row = np.zeros(REG_P)
-    row[RP_FORM] = 0.0 if form == "filter" else 1.0
+    row[RP_FORM] = float(FORMS.index(form))
     row[RP_RATE] = filter_rate_1_s
     row[RP_WINDOW] = window_s
     row[RP_LAG] = 0.0 if tau_motor_s is None else 1.0

@@ -865,8 +865,10 @@ class RLSEstimator(KernelEstimator):
 
     Parameters
     ----------
-    form: regression form, ``"window"`` (default: disjoint windows, honest intervals) or ``"filter"``.
-    window_s: window length of the window form, s.
+    form: regression form, ``"window"`` (default: disjoint windows, honest intervals), ``"filter"``
+        or ``"triangle"`` (triangle-weighted windows, half-width ``window_s``: the gyro noise in
+        the regressor averaged, regression.py; with ``ci_hac`` for honest intervals).
+    window_s: window length of the window form (the triangle's half-width, its point spacing), s.
     filter_rate_1_s: bandwidth λ of the filter form, 1/s.
     tau_motor_s: nominal rotor time constant for the torque lag model, s (None: commanded torque).
     products: estimate the products of inertia too (full tensor, 6 inertia parameters).

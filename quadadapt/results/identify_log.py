@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from quadadapt.config import parse_scenario, read_yaml, to_plain
-from quadadapt.config.schema import RECOMMENDED, RECOMMENDED_ESTIMATOR
+from quadadapt.config.schema import RECOMMENDED
 from quadadapt.config.build import estimators as build_estimators
 from quadadapt.errors import QuadadaptError
 from quadadapt.estimators.base import Estimator, RateSignals
@@ -75,27 +75,35 @@ def _row_std_nm(start_kg_m2: tuple[float, float, float]) -> float:
     return 1e-3 * float(np.mean(start_kg_m2)) / table1
 
 
-RECOMMENDED_SHIFT = int(RECOMMENDED_ESTIMATOR["instrument_shift_periods"])  # the offline IV's instrument: the preset's
-# The recommended configuration on a log: the preset with two options that a replay decides
-# (docs/real-flights.md, measured on the shipped segments): the torque is the log stage's (its
-# motor model lags the normalised command before the thrust curve; the preset's torque: lagged
-# would lag the commanded torque again, linearly: on log15 that moved the estimate 1.5 % off the
-# same form's offline fit, which the stage's torque matches to 4 digits), and no change test (a
-# log is one vehicle, segmented where it changed; on real data the CUSUM alarmed on log10 and
-# log16 32-38 s, where no change is known, and kept only the data after the alarm). An entry
-# that gives either option keeps its own.
-LOG_RECOMMENDED = {"torque": "commanded", "cusum_threshold": None}
+# The recommended configuration on a log (docs/real-flights.md, measured on the shipped
+# segments): the shifted-instrument IV on 50 ms windows (the same window one sample earlier as
+# the instrument, estimators/iv.py), with the CoM, ci_hac, the log stage's torque and no change
+# test. Why not the simulation preset (config/schema.py: RLS on the triangle form): on a log the
+# triangle's weights reach 2 windows, and on log15 55-90 s it ends +0.7 / +0.8 % from the offline
+# fit on the identified Ixx, Iyy (+4.5 / +4.7 % with 100 ms), log16 32-38 s +2.3 % on Izz, where
+# this recipe is within 0.6 % of it; the firmware's low-pass filtered gyro is not the white noise
+# the triangle averages away. The torque: the log stage's (its motor model lags the normalised
+# command before the thrust curve; torque: lagged would lag the commanded torque again,
+# linearly: on log15 that moved the estimate 1.5 % off the same form's offline fit, which the
+# stage's torque matches to 4 digits); no change test (a log is one vehicle, segmented where it
+# changed; on real data the CUSUM alarmed on log10 and log16 32-38 s, where no change is known,
+# and kept only the data after the alarm). Options written beside ``type: recommended`` replace
+# these.
+LOG_RECOMMENDED: dict[str, Any] = {"type": "iv", "name": RECOMMENDED, "form": "window", "window_s": 0.05,
+                                   "torque": "commanded", "com": True, "ci_hac": True, "cusum_threshold": None,
+                                   "instrument_shift_periods": 1}
+RECOMMENDED_SHIFT = int(LOG_RECOMMENDED["instrument_shift_periods"])  # the offline IV's instrument: the log recipe's
 _SCALED = ("rls", "iv", RECOMMENDED)  # the entries whose row_std_nm (an absolute torque) follows the vehicle
 
 
 def _for_log(entry: Any, start_kg_m2: tuple[float, float, float]) -> Any:
     """An estimators entry as a replay flies it: the row error of rls/iv/recommended scaled to
-    the vehicle, the recommended preset with LOG_RECOMMENDED, where the entry does not say."""
+    the vehicle, the recommended preset as LOG_RECOMMENDED (options the entry gives replace its)."""
     if not isinstance(entry, dict):
         return entry
     out = dict(entry)
     if out.get("type") == RECOMMENDED:
-        out = {**LOG_RECOMMENDED, **out}
+        out = {**LOG_RECOMMENDED, **{k: v for k, v in out.items() if k != "type"}}
     if out.get("type") in _SCALED and "row_std_nm" not in out:
         out["row_std_nm"] = float(f"{_row_std_nm(start_kg_m2):.3g}")
     return out
