@@ -317,12 +317,14 @@ def stage_data():
 
 
 # Flight 1's θ (SI), ci95 (kg·m²) and the covariance resets of both flights, as the numpy
-# implementation (before the stage form) computed them on stage_data().
+# implementation (before the stage form) computed them on stage_data(); the lagged ones with
+# lag_settle_taus=0 (that implementation used every period from the first).
 NUMPY_NUMBERS = {
-    "rls-window": (lambda: RLSEstimator(products=True, bias=True, tau_motor_s=0.02),
+    "rls-window": (lambda: RLSEstimator(products=True, bias=True, tau_motor_s=0.02, lag_settle_taus=0),
         [0.007466462117127221, 0.007341384805887179, 0.011323146610755322, 4.520832598401375e-05, -5.633532514873097e-06, 0.0002938625347051315, 0.004239919080953872, -0.002480336637054227, 0.0018523347149111517],
         [0.0006868199653225297, 0.0006372770080791832, 0.0022981285823276444], 0),
-    "rls-filter": (lambda: RLSEstimator(form="filter", products=True, bias=True, tau_motor_s=0.02, filter_rate_1_s=35.0),
+    "rls-filter": (lambda: RLSEstimator(form="filter", products=True, bias=True, tau_motor_s=0.02, filter_rate_1_s=35.0,
+                                        lag_settle_taus=0),
         [0.007194294395233888, 0.006810173274726497, 0.01071642027927429, -6.701932480647461e-05, -0.0002725830721311414, 0.0006186068027466895, 0.004169307089036305, -0.002282049590206933, 0.0015394256942679963],
         [0.0002663137598957964, 0.000234291733541893, 0.0006412794910860216], 0),
     "rls-limits": (lambda: RLSEstimator(forgetting_time_s=1.0, cov_trace_max=2.0, cov_eig_max=0.5, reset_min_eig=1e-6),
@@ -331,7 +333,7 @@ NUMPY_NUMBERS = {
     "rls-reset": (lambda: RLSEstimator(reset_min_eig=1e-3, window_s=0.02),
         [0.008344543909793443, 0.0059935771631771505, 0.0002646217717160195],
         [0.004864160865238809, 0.0038236471188823765, 0.008963450911025024], 7),
-    "iv": (lambda: IVEstimator(products=True, bias=True, tau_motor_s=0.02, window_s=0.03),
+    "iv": (lambda: IVEstimator(products=True, bias=True, tau_motor_s=0.02, window_s=0.03, lag_settle_taus=0),
         [0.008397656921620962, 0.007277214937874144, 0.011908331628531773, 0.00027797880797832315, -0.0006887971669495406, 0.0010977591872547079, 0.003993616530015589, -0.00226221953262812, 0.0017015655632749676],
         [0.0007258509462566632, 0.0007660446741846611, 0.0029360024397130707], 0),
     "iv-limits": (lambda: IVEstimator(instrument_delay_windows=3, window_s=0.02, forgetting_time_s=1.0, cov_trace_max=2.0,
@@ -399,8 +401,8 @@ def test_regression_kernel_on_constant_rates_gives_the_closed_form():
     nu, tau, dt = np.array([0.3, -0.2, 0.5]), np.array([0.01, -0.02, 0.005]), 0.004
     p, q, r = nu
     phi_true = np.array([[0.0, -q * r, q * r], [p * r, 0.0, -p * r], [-p * q, p * q, 0.0]])  # ν̇ = 0
-    for form, window_s, every in (("window", 0.02, 5), ("window", 0.004, 1), ("filter", 0.05, 1)):
-        params = np.tile(regression_params(form, 1e6, window_s, 0.03, False, True), (2, 1))
+    for form, window_s, every in (("window", 0.02, 5), ("window", 0.004, 1), ("filter", 0.05, 1), ("triangle", 0.02, 5)):
+        params = np.tile(regression_params(form, 1e6, window_s, 0.03, False, True, lag_settle_taus=0), (2, 1))
         assert params.shape == (2, REG_P)
         state = np.zeros((2, REG_WIDTH))
         sig = np.zeros((2, SIG_WIDTH))
@@ -421,6 +423,9 @@ def test_regression_kernel_on_constant_rates_gives_the_closed_form():
             kind = POINT_HEAD if every >= 2 else POINT
             assert answers[1:] == [kind if k % every == 0 else NO_POINT for k in range(1, 16)]
             assert state[0, RS_SPAN] == pytest.approx(every * dt, rel=1e-15)
+        if form == "triangle":  # the first point needs two windows
+            assert answers[1:] == [POINT if k % every == 0 and k >= 2 * every else NO_POINT for k in range(1, 16)]
+            assert state[0, RS_SPAN] == pytest.approx(every * dt, rel=1e-14)
         expected = np.zeros((3, PMAX))
         expected[:, :3] = phi_true
         expected[:, 3:6] = -np.eye(3)  # the bias columns: −∫1 dt / T
@@ -429,6 +434,37 @@ def test_regression_kernel_on_constant_rates_gives_the_closed_form():
         assert np.max(np.abs(prim[0, 3:9] - [p * p, q * q, r * r, q * r, p * r, p * q])) < 1e-15
         if form == "window" and every >= 2:
             assert np.max(np.abs(head[0] - expected)) < 1e-14
+
+
+@pytest.mark.parametrize("form", ["window", "filter", "triangle"])
+def test_the_lag_model_settles_before_the_first_point(form):
+    """With the lag model no point uses a period within lag_settle_taus rotor time constants of
+    the first sample (the model's state there is a guess): the first point comes one point's
+    length of periods after the settling."""
+    from quadadapt.estimators.base import SIG_NU, SIG_TAU, SIG_THRUST, SIG_WIDTH
+    from quadadapt.estimators.regression import (NO_POINT, N_PRIMITIVES, PMAX, REG_WIDTH, regression_params,
+                                                 regression_update)
+
+    dt, tau_m, settle = 0.004, 0.03, 10.0
+    params = np.tile(regression_params(form, 20.0, 0.02, tau_m, False, False, lag_settle_taus=settle), (1, 1))
+    state = np.zeros((1, REG_WIDTH))
+    rng = np.random.default_rng(3)
+    phi, y = np.zeros((1, 3, PMAX)), np.zeros((1, 3))
+    prim, head = np.zeros((1, N_PRIMITIVES)), np.zeros((1, 3, PMAX))
+    ready = np.zeros(1, dtype=np.int64)
+    first = None
+    for k in range(200):
+        sig = np.zeros((1, SIG_WIDTH))
+        sig[0, SIG_NU:SIG_NU + 3] = rng.normal(0, 0.3, 3)
+        sig[0, SIG_TAU:SIG_TAU + 3] = rng.normal(0, 0.01, 3)
+        sig[0, SIG_THRUST] = 5.0
+        regression_update(state, params, sig, dt, np.ones(1, dtype=bool), phi, y, prim, head, ready)
+        if ready[0] != NO_POINT:
+            first = k
+            break
+    settle_periods = int(np.ceil(settle * tau_m / dt - 1e-9))  # periods k = 1..settle_periods settle
+    points_after = {"window": 5, "filter": 1, "triangle": 10}[form]
+    assert first == settle_periods + points_after
 
 
 def test_eigh_rows_gives_nan_for_a_non_finite_matrix_and_eigh_for_the_others():

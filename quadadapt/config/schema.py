@@ -528,6 +528,9 @@ class RLSEstimatorSection(_RegressionOptions):
     com_prior_std_m: Num(gt=0, le=10) = declared(RLSEstimator, "com_prior_std_m")
     # The calibrated 95 % interval (Newey-West lag 1 + AR(1) tail, estimators/rls.py).
     ci_hac: Bool = declared(RLSEstimator, "ci_hac")
+    # With the lag model: the rotor time constants after the first sample that give no point
+    # (the lag model's starting state is a guess; estimators/regression.py, "Torque source").
+    lag_settle_taus: Num(ge=0, le=1e3) = declared(RLSEstimator, "lag_settle_taus")
     # Change detection (two-sided CUSUM on the signed normalised residual, estimators/rls.py):
     # None: off; on an alarm P is reset to P0 and the residual books restart.
     cusum_threshold: Num(gt=0, le=1e6) | None = declared(RLSEstimator, "cusum_threshold")

@@ -63,6 +63,21 @@ exactly over the held period:
 
     ∫ τ dt = τ_cmd·dt + (τ_k − τ_cmd)·T·(1 − e^(−dt/T)),   τ_k+1 = τ_cmd + (τ_k − τ_cmd)·e^(−dt/T).
 
+The lag model's state at the first sample is not known (it is taken as settled on the first
+command); its error decays as e^(−t/T). ``lag_settle_taus`` k > 0 (RP_SETTLE) lets the periods
+within k time constants of the first sample (and of a restart, regression_reset) feed the lag
+model but no point (e^(−k) of the start's error is left). Default 0, because it is a trade,
+measured on the standard benchmark (RLS on the triangle form, 10 seeds): the benchmark's flights
+start with a body-rate kick, and the controller's first command answers it, so the settled-start
+guess is wrong by up to the kick's torque. Using those periods leaves Ix 0.03-0.24 % low on the
+lag conditions (a bias that grew with the kick and that no interval covers; offline least
+squares on the same flights without the first 5 and 10 time constants: 0.001-0.003 % and
+< 0.001 %). Dropping 10 time constants removes it, but the kick's periods are also most of the
+information a slow path has in its first second: the time to stay within 2 % rose from 0.15 s
+to 0.65-2.3 s on the lag20 cases, and the change test, whose books then start later in the
+convergence, missed the payload drop on figure8/real-vehicle and circle/payload-drop (3 of 30
+cases no longer within 2 %).
+
 The stage form (quadadapt/jit.py): every formula above is a kernel of this module; the classes
 (:class:`TorqueRegression`, and :class:`RegressionEstimator`, the numpy-side bookkeeping of the
 estimators not yet in the stage form) hold the arrays and call them. An estimator kernel embeds
@@ -93,6 +108,7 @@ Regression state, one float64 row of REG_WIDTH per flight (``reg_state``):
     RS_RISE_PREV 43:57  triangle form: the previous window's rising sums (the first half of the
                         point completed at the end of this window)
     RS_HAVE_RISE 57     1.0 once RS_RISE_PREV holds a whole window
+    RS_SETTLE    58     lag option: s since the first sample, counted up to LAG_SETTLE_TAUS·T
 
 Regression parameters, one float64 row of REG_P per flight (``reg_params``):
 
@@ -105,6 +121,8 @@ Regression parameters, one float64 row of REG_P per flight (``reg_params``):
     RP_BIAS      6      1.0: carry a torque bias
     RP_NPAR      7      p, the number of parameters (3, 6, 9 or 6 with bias only; +2 with the CoM)
     RP_COM       8      1.0: carry the CoM offset (rx, ry)
+    RP_SETTLE    9      lag option: time constants after the first sample that give no point
+                        (LAG_SETTLE_TAUS by default; 0: every period, as before the settling)
 
 Primitives (``prim``, 14 per flight, PRIM_*): 0:3 rate increments Δν (normalised: "filtered ν̇",
 rad/s²), 3:9 ∫(pp, qq, rr, qr, pr, pq) dt, 9:12 ∫τ dt (normalised: a torque, N·m), 12 ∫1 dt,
@@ -169,11 +187,16 @@ PRIM_THRUST = 13
 RS_HAVE, RS_NU_PREV, RS_TAU_PREV, RS_TAU_LAG, RS_COUNT, RS_POINTS, RS_ACC, RS_SPAN = 0, 1, 4, 7, 10, 11, 12, 26
 RS_THRUST_PREV, RS_THRUST_LAG = 27, 28
 RS_FALL, RS_RISE_PREV, RS_HAVE_RISE = 29, 43, 57  # the triangle form's two more sums and their flag
-REG_WIDTH = 58
+RS_SETTLE = 58  # time since the first sample while the lag model settles, s
+REG_WIDTH = 59
+
+#: The default of RP_SETTLE: with the lag model, the rotor time constants after the first sample
+#: whose periods give no point (module docstring, "Torque source"); 0: every period gives one.
+LAG_SETTLE_TAUS = 0.0
 
 # Regression parameter row.
-RP_FORM, RP_RATE, RP_WINDOW, RP_LAG, RP_TAU_MOTOR, RP_PRODUCTS, RP_BIAS, RP_NPAR, RP_COM = range(9)
-REG_P = 9
+RP_FORM, RP_RATE, RP_WINDOW, RP_LAG, RP_TAU_MOTOR, RP_PRODUCTS, RP_BIAS, RP_NPAR, RP_COM, RP_SETTLE = range(10)
+REG_P = 10
 
 COM_PRIOR_STD_M = 0.02  # default prior std of each CoM coordinate, m (a 2 cm offset is a poorly built vehicle)
 
@@ -295,7 +318,13 @@ def regression_step(st: np.ndarray, i: int, s0: int, pr: np.ndarray, p0: int, si
         inc[PRIM_ONE] = dt_s
         products, bias = pr[i, p0 + RP_PRODUCTS] != 0.0, pr[i, p0 + RP_BIAS] != 0.0
         com = pr[i, p0 + RP_COM] != 0.0
-        if pr[i, p0 + RP_FORM] == 0.0:
+        settling = False
+        if pr[i, p0 + RP_LAG] != 0.0 and st[i, s0 + RS_SETTLE] < pr[i, p0 + RP_SETTLE] * pr[i, p0 + RP_TAU_MOTOR]:
+            st[i, s0 + RS_SETTLE] += dt_s
+            settling = True
+        if settling:
+            pass
+        elif pr[i, p0 + RP_FORM] == 0.0:
             g = math.exp(-pr[i, p0 + RP_RATE] * dt_s)
             c = (1.0 - g) / dt_s
             for j in range(N_PRIMITIVES):
@@ -565,7 +594,8 @@ def check_regression(form: str, filter_rate_1_s: float, window_s: float, tau_mot
 
 
 def regression_params(form: str, filter_rate_1_s: float, window_s: float, tau_motor_s: float | None,
-                      products: bool, bias: bool, com: bool = False) -> np.ndarray:
+                      products: bool, bias: bool, com: bool = False,
+                      lag_settle_taus: float = LAG_SETTLE_TAUS) -> np.ndarray:
     """The (REG_P,) parameter row of a regression (options checked by :func:`check_regression`)."""
     check_regression(form, filter_rate_1_s, window_s, tau_motor_s, products, bias, com)
     row = np.zeros(REG_P)
@@ -578,6 +608,9 @@ def regression_params(form: str, filter_rate_1_s: float, window_s: float, tau_mo
     row[RP_BIAS] = float(bool(bias))
     row[RP_NPAR] = ParameterLayout(products=bool(products), bias=bool(bias), com=bool(com)).n
     row[RP_COM] = float(bool(com))
+    if not lag_settle_taus >= 0:
+        raise ValueError("lag_settle_taus must be ≥ 0")
+    row[RP_SETTLE] = float(lag_settle_taus)
     return row
 
 

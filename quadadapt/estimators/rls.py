@@ -131,7 +131,7 @@ Parameters, one float64 row per flight (RLS_P columns):
     PR_CUSUM_NU    21     its drift ν (in std of the normalised residual)
     PR_CUSUM_WARMUP 22    its warm-up W, points
     PR_SHIFT       23     the IV's instrument_shift_periods s (0: the earlier window's head; iv.py)
-    (offsets as of REG_P = 9)
+    (offsets as of REG_P = 10)
 
 Kernels (KernelEstimator's uniform signatures; sig rows are base.py's SIG_* layout):
 
@@ -159,7 +159,7 @@ from quadadapt.jit import kernel, stack_zeros
 
 from .base import (ANS_BIAS, ANS_ADAPTING, ANS_CI95, ANS_COM, ANS_COM_CI95, ANS_INERTIA, ANS_PRODUCTS, ANS_W1,
                    KIND_RLS, SIG_NU, KernelEstimator, from_rows)
-from .regression import (COM_PRIOR_STD_M, NO_POINT, N_PRIMITIVES, PMAX, POINT_HEAD, REG_P, REG_WIDTH, RP_BIAS,
+from .regression import (COM_PRIOR_STD_M, LAG_SETTLE_TAUS, NO_POINT, N_PRIMITIVES, PMAX, POINT_HEAD, REG_P, REG_WIDTH, RP_BIAS,
                          RP_COM, RP_NPAR, RP_PRODUCTS, RS_POINTS, RS_SPAN, ParameterLayout, check_regression,
                          eigh_rows, prior_scale, prior_scale_com, regression_params, regression_reset,
                          regression_step, regressor_row_com, whiten)
@@ -883,6 +883,9 @@ class RLSEstimator(KernelEstimator):
         alarm P is reset to P0 and the residual books restart. None: no test (the default).
     cusum_drift: its drift ν, in std of the normalised residual.
     cusum_warmup_points: W: the test runs from point 2W after the start or an alarm.
+    lag_settle_taus: with the lag model, the periods within this many rotor time constants of the
+        first sample give no point (regression.py, "Torque source": the trade it makes); 0 (the
+        default): they do.
     forgetting_time_s: time constant T of exponential forgetting, s (λ = exp(−span/T) per point);
         None: no forgetting (the estimate is the batch LS of all data).
     cov_trace_max: bound on tr P in scaled units (P0 = I has trace p); None: no bound.
@@ -937,6 +940,7 @@ class RLSEstimator(KernelEstimator):
         cusum_threshold: float | None = None,
         cusum_drift: float = CUSUM_DRIFT,
         cusum_warmup_points: int = CUSUM_WARMUP_POINTS,
+        lag_settle_taus: float = LAG_SETTLE_TAUS,
     ) -> None:
         check_regression(form, filter_rate_1_s, window_s, tau_motor_s, bool(products), bool(bias), bool(com))
         if com_prior_std_m <= 0:
@@ -981,7 +985,7 @@ class RLSEstimator(KernelEstimator):
         self.instrument_delay_windows = getattr(self, "instrument_delay_windows", 0)
         row = np.full(RLS_P, np.nan)
         row[PR_REG:PR_REG + REG_P] = regression_params(form, self.filter_rate_1_s, self.window_s, tau_motor_s,
-                                                       products, bias, com)
+                                                       products, bias, com, lag_settle_taus)
         for col, value in ((PR_FORGET, forgetting_time_s), (PR_TRACE_MAX, cov_trace_max),
                            (PR_EIG_MAX, cov_eig_max), (PR_RESET_MIN, reset_min_eig)):
             row[col] = np.nan if value is None else float(value)
