@@ -128,6 +128,7 @@ def simulate(
     freq_scale: float = 1.0,
     steps_nm: float = 0.0,
     step_s: float = 0.1,
+    rotor_start_offset_nm=(0.0, 0.0, 0.0),
 ) -> FlightData:
     """Open-loop exciting flights: τ_cmd = Σ sines − c·ν_meas (weak damping keeps rates bounded).
 
@@ -138,6 +139,8 @@ def simulate(
     steps_nm / step_s: adds random torque steps (std steps_nm, a new level every step_s): a broad
         spectrum, where a rotor lag shows (with smooth open-loop sines its error is nearly
         orthogonal to ν̇: τ ≈ τ_cmd − T·τ̇_cmd).
+    rotor_start_offset_nm: with the lag, the rotors' torque at the start minus the first command
+        (0: settled on it, as the estimators assume).
     """
     rng = np.random.default_rng(seed)
     k_total = int(round(duration_s / dt_s))
@@ -163,7 +166,7 @@ def simulate(
         out_meas[k], out_true[k] = meas, nu
         out_tau[k] = cmd + (torque_report_noise_nm * rng.standard_normal((n_flights, 3)) if torque_report_noise_nm else 0.0)
         if k == 0 and tau_motor_s is not None:
-            tau_real = cmd.copy()  # settled rotors at the start, as the estimators assume
+            tau_real = cmd + np.asarray(rotor_start_offset_nm, dtype=float)  # 0: settled, as the estimators assume
         for _ in range(substeps):
             if tau_motor_s is None:
                 ext = cmd + bias + w

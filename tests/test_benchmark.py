@@ -290,7 +290,7 @@ def check_standard_quick(out, printed: str) -> None:
     assert board["quick"] and len(board["seeds"]) == 2 and board["duration_s"] == 2
     conditions = STANDARD_CONDITIONS
     assert len(board["cases"]) == 5 * len(conditions)
-    assert board["estimators"] == ["recommended", "paper", "rls", "iv", "composite", "concurrent", "drem"]  # first: recommended
+    assert board["estimators"] == ["recommended", "paper", "iv-shift", "rls", "iv", "composite", "concurrent", "drem"]  # first: recommended
     seeds = 2 * (len(conditions) - 1) + 1  # real-vehicle keeps one seed
     # each seed flown with the shadows, by the baseline, and by each control-role estimator
     flights = 5 * seeds * (2 + len(STANDARD_CONTROL_ROLE))
@@ -577,8 +577,9 @@ def _digest(items) -> str:
 # Options added to the schema after the recording, at their defaults (off: they change no flight),
 # and the recommended configuration, added to the suite as its first row after the recording.
 _ADDED_ESTIMATOR_KEYS = {"com", "com_prior_std_m", "ci_hac", "cusum_threshold", "cusum_drift", "cusum_warmup_points",
-                         "instrument_shift_periods"}
-_ADDED_ESTIMATORS = {"recommended"}
+                         "instrument_shift_periods", "lag_settle_taus", "lag_start"}
+# iv-shift: the preset before the triangle form, kept beside it (shadow only).
+_ADDED_ESTIMATORS = {"recommended", "iv-shift"}
 # Controller keys added after the recording, at their defaults there (the trust gate: issue 19).
 _ADDED_CONTROLLER_KEYS = {"delay_compensation": None, "trust_gate": {"enabled": True, "ci95_rel_max": 0.1}}
 
@@ -589,7 +590,8 @@ def _as_recorded(plain: dict) -> dict:
     out["controller"] = {k: v for k, v in plain["controller"].items() if k not in _ADDED_CONTROLLER_KEYS}
     kept = [e for e in plain["estimators"] if e["name"] not in _ADDED_ESTIMATORS]
     assert all(not e.get("com") and not e.get("ci_hac") and e.get("cusum_threshold") is None
-               and not e.get("instrument_shift_periods") for e in kept)
+               and not e.get("instrument_shift_periods") and not e.get("lag_settle_taus") and not e.get("lag_start")
+               for e in kept)
     out["estimators"] = [{k: v for k, v in e.items() if k not in _ADDED_ESTIMATOR_KEYS} for e in kept]
     return out
 

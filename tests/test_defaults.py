@@ -102,7 +102,7 @@ _REGRESSION = {"filter_rate_1_s": 20.0, "tau_motor_s": None, "products": False, 
 _RLS = {**_REGRESSION, "form": "window", "window_s": 0.05, "forgetting_time_s": None, "cov_trace_max": None,
         "cov_eig_max": None, "reset_min_eig": None, "row_std_nm": 1e-3, "com": False, "com_prior_std_m": 0.02,
         "ci_hac": False, "cusum_threshold": None, "cusum_drift": 0.5, "cusum_warmup_points": 10,
-        "lag_settle_taus": 0.0}
+        "lag_settle_taus": 0.0, "lag_start": False}
 _ZOO_PINS = {
     "rls": _RLS,
     "iv": {**_RLS, "instrument_delay_windows": 1, "instrument_shift_periods": 0},

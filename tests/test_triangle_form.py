@@ -130,3 +130,38 @@ def test_triangle_kernels_interpreted_give_the_compiled_numbers():
     est = _triangle_estimator()
     run_batch(est, simulate(tensor(), dt_s=0.005, duration_s=1.5, n_flights=2, seed=12, gyro_noise_rad_s=0.01))
     np.testing.assert_array_equal(np.nan_to_num(est.state, nan=-7.0), np.nan_to_num(interpreted, nan=-7.0))
+
+
+def test_lag_start_estimates_the_rotors_unknown_starting_torque():
+    """Lagged rotors (20 ms) that start 5 mN·m away from the first command on each axis, where
+    the lag model assumes them settled on it: without lag_start the start's error biases the
+    inertia; with it the three start errors δ are estimated (regression.py, "Torque source") and
+    the inertia is as if the start were known. lag_settle_taus, the other remedy, drops the
+    start's periods."""
+    offset = np.array([0.005, -0.004, 0.003])
+    data = simulate(tensor(), dt_s=0.002, duration_s=4.0, n_flights=2, seed=21, tau_motor_s=0.02, steps_nm=0.01,
+                    step_s=0.05, rotor_start_offset_nm=offset)
+    err, dtheta = {}, None
+    for name, kw in (("plain", {}), ("lag_start", {"lag_start": True}), ("settle", {"lag_settle_taus": 10.0})):
+        est = RLSEstimator(form="triangle", window_s=0.02, tau_motor_s=0.02, row_std_nm=1e-4, **kw)
+        final = run_batch(est, data)
+        err[name] = float(np.abs(final / TRUE_DIAG - 1.0).max())
+        if name == "lag_start":
+            assert est.layout.names[3:] == ("dtx", "dty", "dtz")
+            dtheta = est.theta_rows[:, 3:6]
+    print("\nworst axis error (%):", {k: round(100 * v, 4) for k, v in err.items()}, "δ:", np.round(dtheta, 5))
+    assert err["plain"] > 5 * err["lag_start"] and err["lag_start"] < 1e-3
+    assert err["settle"] < 1e-3
+    np.testing.assert_allclose(dtheta, np.broadcast_to(offset, dtheta.shape), atol=2e-4)
+
+
+def test_lag_start_is_refused_without_the_lag_model_and_beyond_nine_parameters():
+    with pytest.raises(ValueError, match="needs the lag model"):
+        RLSEstimator(lag_start=True)
+    with pytest.raises(ValueError, match="more than 9 parameters"):
+        RLSEstimator(lag_start=True, tau_motor_s=0.02, products=True, com=True)
+    from quadadapt.config.schema import parse_scenario
+    from quadadapt.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match="lag_start"):
+        parse_scenario({"estimators": [{"type": "rls", "lag_start": True}]})

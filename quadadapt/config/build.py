@@ -130,6 +130,8 @@ def _zoo_estimator(section, scenario: Scenario) -> Estimator:
         kwargs["tau_motor_s"] = section.tau_motor_s if section.tau_motor_s is not None else nominal_tau
     else:
         kwargs["tau_motor_s"] = None
+    if kwargs.get("lag_start") and kwargs["tau_motor_s"] is None:
+        kwargs["lag_start"] = False  # torque: lagged on ideal rotors: no lag, so no lag start to estimate
     est = ZOO[section.type](**kwargs)
     est.name = section.name
     return est

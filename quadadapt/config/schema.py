@@ -531,6 +531,8 @@ class RLSEstimatorSection(_RegressionOptions):
     # With the lag model: the rotor time constants after the first sample that give no point
     # (the lag model's starting state is a guess; estimators/regression.py, "Torque source").
     lag_settle_taus: Num(ge=0, le=1e3) = declared(RLSEstimator, "lag_settle_taus")
+    # Or keep them and estimate the lag model's start error (3 more parameters, N·m).
+    lag_start: Bool = declared(RLSEstimator, "lag_start")
     # Change detection (two-sided CUSUM on the signed normalised residual, estimators/rls.py):
     # None: off; on an alarm P is reset to P0 and the residual books restart.
     cusum_threshold: Num(gt=0, le=1e6) | None = declared(RLSEstimator, "cusum_threshold")
@@ -542,9 +544,15 @@ class RLSEstimatorSection(_RegressionOptions):
         if self.com and self.products and self.bias:
             raise fail("the CoM with products and bias needs 11 parameters (at most 9): set bias: false (the CoM "
                        "and the bias both model a static torque)", "com")
+        if self.lag_start and self.torque != "lagged" and self.tau_motor_s is None:
+            raise fail("lag_start estimates the lag model's start error: it needs torque: lagged (or tau_motor_s)",
+                       "lag_start")
+        if self.lag_start and self.products and (self.bias or self.com):
+            raise fail(f"lag_start with the products and the {'bias' if self.bias else 'CoM'} needs more than 9 "
+                       "parameters: drop one of them", "lag_start")
         # In scaled units P starts at the identity (estimators/rls.py); the limits are applied
         # before the reset test, so a floor the limited P can never reach resets it at every point.
-        floor, p = self.reset_min_eig, 3 * (1 + self.products + self.bias) + 2 * self.com
+        floor, p = self.reset_min_eig, 3 * (1 + self.products + self.bias + self.lag_start) + 2 * self.com
         if floor is None:
             return self
         if self.cov_eig_max is not None and floor >= self.cov_eig_max:

@@ -78,6 +78,17 @@ to 0.65-2.3 s on the lag20 cases, and the change test, whose books then start la
 convergence, missed the payload drop on figure8/real-vehicle and circle/payload-drop (3 of 30
 cases no longer within 2 %).
 
+``lag_start`` (RP_LAG0) keeps those periods and estimates the start error instead: the lag is
+linear, so the rotors' true torque is the modelled one plus δ·e^(−(t − t0)/T), δ the (unknown)
+difference of the true and the modelled lag state at the first sample t0. Moved to the left side
+it is three more parameters δ = (δx, δy, δz), N·m, each with the column −∫e^(−(t − t0)/T) dt on
+its own axis row (PRIM_DECAY), after the inertias, the bias and the CoM; their prior std is
+``bias_prior_std_nm``. The columns vanish after a few T, so δ is learnt from the start and then
+left alone; the inertia loses none of the start's data. Exact where the lag model is (the
+thrust's own start error, which multiplies the CoM, is left out: second order). Offline least
+squares on the benchmark's lag20 flights: Ix −0.03 … −0.22 % without it, < 0.0001 % with it.
+Not with products and the bias or the CoM together (PMAX), and only with the lag model.
+
 The stage form (quadadapt/jit.py): every formula above is a kernel of this module; the classes
 (:class:`TorqueRegression`, and :class:`RegressionEstimator`, the numpy-side bookkeeping of the
 estimators not yet in the stage form) hold the arrays and call them. An estimator kernel embeds
@@ -98,17 +109,18 @@ Regression state, one float64 row of REG_WIDTH per flight (``reg_state``):
     RS_TAU_LAG   7:10   modelled rotor torque at the previous sample (lag option), N·m
     RS_COUNT     10     periods summed in the current window (window form)
     RS_POINTS    11     points completed so far
-    RS_ACC       12:26  the 14 primitives being filtered (filter form, normalised) or summed
+    RS_ACC       12:27  the 15 primitives being filtered (filter form, normalised) or summed
                         (window form, not yet normalised); layout of PRIM_* below
-    RS_SPAN      26     the time the last point summarises, s (the window's length, or dt_s)
-    RS_THRUST_PREV 27   collective thrust held over the period that just ended, N
-    RS_THRUST_LAG  28   modelled rotor thrust at the previous sample (lag option), N
-    RS_FALL      29:43  triangle form: the current window's periods weighted for the point that
+    RS_SPAN      27     the time the last point summarises, s (the window's length, or dt_s)
+    RS_THRUST_PREV 28   collective thrust held over the period that just ended, N
+    RS_THRUST_LAG  29   modelled rotor thrust at the previous sample (lag option), N
+    RS_FALL      30:45  triangle form: the current window's periods weighted for the point that
                         ends with it (falling weights); RS_ACC holds the rising ones
-    RS_RISE_PREV 43:57  triangle form: the previous window's rising sums (the first half of the
+    RS_RISE_PREV 45:60  triangle form: the previous window's rising sums (the first half of the
                         point completed at the end of this window)
-    RS_HAVE_RISE 57     1.0 once RS_RISE_PREV holds a whole window
-    RS_SETTLE    58     lag option: s since the first sample, counted up to LAG_SETTLE_TAUS·T
+    RS_HAVE_RISE 60     1.0 once RS_RISE_PREV holds a whole window
+    RS_SETTLE    61     lag option: s since the first sample, counted up to RP_SETTLE·T
+    RS_DECAY     62     lag option: e^(−(t − t0)/T) at the current sample, t0 the first sample's
 
 Regression parameters, one float64 row of REG_P per flight (``reg_params``):
 
@@ -123,10 +135,12 @@ Regression parameters, one float64 row of REG_P per flight (``reg_params``):
     RP_COM       8      1.0: carry the CoM offset (rx, ry)
     RP_SETTLE    9      lag option: time constants after the first sample that give no point
                         (LAG_SETTLE_TAUS by default; 0: every period, as before the settling)
+    RP_LAG0      10     1.0: carry the lag model's start error δ = (δx, δy, δz), N·m (lag_start)
 
-Primitives (``prim``, 14 per flight, PRIM_*): 0:3 rate increments Δν (normalised: "filtered ν̇",
+Primitives (``prim``, 15 per flight, PRIM_*): 0:3 rate increments Δν (normalised: "filtered ν̇",
 rad/s²), 3:9 ∫(pp, qq, rr, qr, pr, pq) dt, 9:12 ∫τ dt (normalised: a torque, N·m), 12 ∫1 dt,
-13 ∫T dt (normalised: a thrust, N; the signal row's SIG_THRUST, through the lag model as τ).
+13 ∫T dt (normalised: a thrust, N; the signal row's SIG_THRUST, through the lag model as τ),
+14 ∫e^(−(t − t0)/T) dt (lag option: the shape of the lag model's start error; 0 without).
 
 Kernels (all callable from other kernels):
 
@@ -179,24 +193,29 @@ from .base import SIG_NU, SIG_TAU, SIG_THRUST, SIG_WIDTH, Estimator, RateSignals
 PMAX = 9  # most parameters a regression carries (3 inertias, 3 products, 3 bias; or the 2 CoM for one of them)
 
 # Primitives (normalised by the period or window length when they form a point).
-N_PRIMITIVES = 14
+N_PRIMITIVES = 15
 PRIM_DNU, PRIM_PP, PRIM_QQ, PRIM_RR, PRIM_QR, PRIM_PR, PRIM_PQ, PRIM_TAU, PRIM_ONE = 0, 3, 4, 5, 6, 7, 8, 9, 12
 PRIM_THRUST = 13
+PRIM_DECAY = 14  # ∫ e^(−(t − t0)/T) dt, the lag model's start error's shape (lag option; 0 without)
 
 # Regression state row (see the module docstring).
-RS_HAVE, RS_NU_PREV, RS_TAU_PREV, RS_TAU_LAG, RS_COUNT, RS_POINTS, RS_ACC, RS_SPAN = 0, 1, 4, 7, 10, 11, 12, 26
-RS_THRUST_PREV, RS_THRUST_LAG = 27, 28
-RS_FALL, RS_RISE_PREV, RS_HAVE_RISE = 29, 43, 57  # the triangle form's two more sums and their flag
-RS_SETTLE = 58  # time since the first sample while the lag model settles, s
-REG_WIDTH = 59
+RS_HAVE, RS_NU_PREV, RS_TAU_PREV, RS_TAU_LAG, RS_COUNT, RS_POINTS, RS_ACC = 0, 1, 4, 7, 10, 11, 12
+RS_SPAN = RS_ACC + N_PRIMITIVES
+RS_THRUST_PREV, RS_THRUST_LAG = RS_SPAN + 1, RS_SPAN + 2
+RS_FALL = RS_SPAN + 3  # the triangle form's two more sums and their flag
+RS_RISE_PREV = RS_FALL + N_PRIMITIVES
+RS_HAVE_RISE = RS_RISE_PREV + N_PRIMITIVES
+RS_SETTLE = RS_HAVE_RISE + 1  # time since the first sample while the lag model settles, s
+RS_DECAY = RS_SETTLE + 1  # e^(−(t − t0)/T) at the current sample (lag option)
+REG_WIDTH = RS_DECAY + 1
 
 #: The default of RP_SETTLE: with the lag model, the rotor time constants after the first sample
 #: whose periods give no point (module docstring, "Torque source"); 0: every period gives one.
 LAG_SETTLE_TAUS = 0.0
 
 # Regression parameter row.
-RP_FORM, RP_RATE, RP_WINDOW, RP_LAG, RP_TAU_MOTOR, RP_PRODUCTS, RP_BIAS, RP_NPAR, RP_COM, RP_SETTLE = range(10)
-REG_P = 10
+RP_FORM, RP_RATE, RP_WINDOW, RP_LAG, RP_TAU_MOTOR, RP_PRODUCTS, RP_BIAS, RP_NPAR, RP_COM, RP_SETTLE, RP_LAG0 = range(11)
+REG_P = 11
 
 COM_PRIOR_STD_M = 0.02  # default prior std of each CoM coordinate, m (a 2 cm offset is a poorly built vehicle)
 
@@ -257,6 +276,18 @@ def regressor_row_com(prim: np.ndarray, products: bool, bias: bool, com: bool, p
 
 
 @kernel
+def regressor_row_full(prim: np.ndarray, products: bool, bias: bool, com: bool, lag0: bool, phi: np.ndarray,
+                       y: np.ndarray) -> None:
+    """:func:`regressor_row_com` plus, with ``lag0``, the lag start error's columns (δx, δy, δz)
+    after the CoM: −∫e^(−(t − t0)/T) dt on each axis' own row (module docstring)."""
+    regressor_row_com(prim, products, bias, com, phi, y)
+    if lag0:
+        k = 3 + (3 if products else 0) + (3 if bias else 0) + (2 if com else 0)
+        for a in range(3):
+            phi[a, k + a] = -prim[PRIM_DECAY]
+
+
+@kernel
 def regression_point(rs: np.ndarray, rp: np.ndarray, sig_row: np.ndarray, dt_s: float, phi: np.ndarray,
                      y: np.ndarray, prim: np.ndarray, head: np.ndarray) -> int:
     """One flight's sample: the rates at the start of the coming period and the torque held over
@@ -296,10 +327,13 @@ def regression_step(st: np.ndarray, i: int, s0: int, pr: np.ndarray, p0: int, si
         if pr[i, p0 + RP_LAG] == 0.0:
             for a in range(3):
                 inc[PRIM_TAU + a] = st[i, s0 + RS_TAU_PREV + a] * dt_s
+            inc[PRIM_DECAY] = 0.0
         else:
             # First-order lag integrated exactly over the held period.
             tm = pr[i, p0 + RP_TAU_MOTOR]
             decay = math.exp(-dt_s / tm)
+            inc[PRIM_DECAY] = st[i, s0 + RS_DECAY] * tm * (1.0 - decay)
+            st[i, s0 + RS_DECAY] = st[i, s0 + RS_DECAY] * decay
             for a in range(3):
                 prev = st[i, s0 + RS_TAU_PREV + a]
                 gap = st[i, s0 + RS_TAU_LAG + a] - prev
@@ -318,6 +352,7 @@ def regression_step(st: np.ndarray, i: int, s0: int, pr: np.ndarray, p0: int, si
         inc[PRIM_ONE] = dt_s
         products, bias = pr[i, p0 + RP_PRODUCTS] != 0.0, pr[i, p0 + RP_BIAS] != 0.0
         com = pr[i, p0 + RP_COM] != 0.0
+        lag0 = pr[i, p0 + RP_LAG0] != 0.0
         settling = False
         if pr[i, p0 + RP_LAG] != 0.0 and st[i, s0 + RS_SETTLE] < pr[i, p0 + RP_SETTLE] * pr[i, p0 + RP_TAU_MOTOR]:
             st[i, s0 + RS_SETTLE] += dt_s
@@ -330,7 +365,7 @@ def regression_step(st: np.ndarray, i: int, s0: int, pr: np.ndarray, p0: int, si
             for j in range(N_PRIMITIVES):
                 st[i, s0 + RS_ACC + j] = g * st[i, s0 + RS_ACC + j] + c * inc[j]
                 prim[j] = st[i, s0 + RS_ACC + j]
-            regressor_row_com(prim, products, bias, com, phi, y)
+            regressor_row_full(prim, products, bias, com, lag0, phi, y)
             st[i, s0 + RS_POINTS] += 1.0
             st[i, s0 + RS_SPAN] = dt_s
             result = POINT
@@ -346,7 +381,7 @@ def regression_step(st: np.ndarray, i: int, s0: int, pr: np.ndarray, p0: int, si
                     span = st[i, s0 + RS_RISE_PREV + PRIM_ONE] + st[i, s0 + RS_FALL + PRIM_ONE]
                     for j in range(N_PRIMITIVES):
                         prim[j] = (st[i, s0 + RS_RISE_PREV + j] + st[i, s0 + RS_FALL + j]) / span
-                    regressor_row_com(prim, products, bias, com, phi, y)
+                    regressor_row_full(prim, products, bias, com, lag0, phi, y)
                     st[i, s0 + RS_POINTS] += 1.0
                     st[i, s0 + RS_SPAN] = span
                     result = POINT
@@ -368,14 +403,14 @@ def regression_step(st: np.ndarray, i: int, s0: int, pr: np.ndarray, p0: int, si
                     # Φ of the window without its last period (shares no rate sample with the next).
                     for j in range(N_PRIMITIVES):
                         prim[j] = st[i, s0 + RS_ACC + j] / head_span
-                    regressor_row_com(prim, products, bias, com, head, y)
+                    regressor_row_full(prim, products, bias, com, lag0, head, y)
                     result = POINT_HEAD
                 else:
                     result = POINT
                 for j in range(N_PRIMITIVES):
                     prim[j] = (st[i, s0 + RS_ACC + j] + inc[j]) / span
                     st[i, s0 + RS_ACC + j] = 0.0
-                regressor_row_com(prim, products, bias, com, phi, y)
+                regressor_row_full(prim, products, bias, com, lag0, phi, y)
                 st[i, s0 + RS_COUNT] = 0.0
                 st[i, s0 + RS_POINTS] += 1.0
                 st[i, s0 + RS_SPAN] = span
@@ -390,6 +425,7 @@ def regression_step(st: np.ndarray, i: int, s0: int, pr: np.ndarray, p0: int, si
             for a in range(3):
                 st[i, s0 + RS_TAU_LAG + a] = sig[i, SIG_TAU + a]
             st[i, s0 + RS_THRUST_LAG] = sig[i, SIG_THRUST]
+            st[i, s0 + RS_DECAY] = 1.0
     for a in range(3):
         st[i, s0 + RS_NU_PREV + a] = sig[i, SIG_NU + a]
         st[i, s0 + RS_TAU_PREV + a] = sig[i, SIG_TAU + a]
@@ -541,6 +577,7 @@ class ParameterLayout:
     products: bool = False
     bias: bool = False
     com: bool = False
+    lag0: bool = False
 
     @property
     def com_at(self) -> int:
@@ -553,13 +590,14 @@ class ParameterLayout:
 
     @property
     def n(self) -> int:
-        return self.n_inertia + (3 if self.bias else 0) + (2 if self.com else 0)
+        return self.n_inertia + (3 if self.bias else 0) + (2 if self.com else 0) + (3 if self.lag0 else 0)
 
     @property
     def names(self) -> tuple[str, ...]:
         names = ["Ix", "Iy", "Iz"] + (["Ixy", "Ixz", "Iyz"] if self.products else [])
         names += ["bx", "by", "bz"] if self.bias else []
-        return tuple(names + (["rx", "ry"] if self.com else []))
+        names += ["rx", "ry"] if self.com else []
+        return tuple(names + (["dtx", "dty", "dtz"] if self.lag0 else []))
 
 
 @dataclass
@@ -580,8 +618,13 @@ class RegressionPoint:
 
 
 def check_regression(form: str, filter_rate_1_s: float, window_s: float, tau_motor_s: float | None,
-                     products: bool = False, bias: bool = False, com: bool = False) -> None:
+                     products: bool = False, bias: bool = False, com: bool = False, lag_start: bool = False) -> None:
     """The regression options' one-line errors (ValueError)."""
+    if lag_start and tau_motor_s is None:
+        raise ValueError("lag_start: the lag model's start error needs the lag model (torque: lagged, or tau_motor_s)")
+    if lag_start and ParameterLayout(products=bool(products), bias=bool(bias), com=bool(com), lag0=True).n > PMAX:
+        raise ValueError("lag_start: with the products and the bias or the CoM it needs more than 9 parameters: "
+                         "drop one of them")
     if com and products and bias:
         raise ValueError("com: the CoM with products and bias needs 11 parameters (at most 9): drop bias "
                          "(the CoM and the bias both model a static torque)")
@@ -595,9 +638,9 @@ def check_regression(form: str, filter_rate_1_s: float, window_s: float, tau_mot
 
 def regression_params(form: str, filter_rate_1_s: float, window_s: float, tau_motor_s: float | None,
                       products: bool, bias: bool, com: bool = False,
-                      lag_settle_taus: float = LAG_SETTLE_TAUS) -> np.ndarray:
+                      lag_settle_taus: float = LAG_SETTLE_TAUS, lag_start: bool = False) -> np.ndarray:
     """The (REG_P,) parameter row of a regression (options checked by :func:`check_regression`)."""
-    check_regression(form, filter_rate_1_s, window_s, tau_motor_s, products, bias, com)
+    check_regression(form, filter_rate_1_s, window_s, tau_motor_s, products, bias, com, lag_start)
     row = np.zeros(REG_P)
     row[RP_FORM] = float(FORMS.index(form))
     row[RP_RATE] = filter_rate_1_s
@@ -606,11 +649,12 @@ def regression_params(form: str, filter_rate_1_s: float, window_s: float, tau_mo
     row[RP_TAU_MOTOR] = 0.0 if tau_motor_s is None else tau_motor_s
     row[RP_PRODUCTS] = float(bool(products))
     row[RP_BIAS] = float(bool(bias))
-    row[RP_NPAR] = ParameterLayout(products=bool(products), bias=bool(bias), com=bool(com)).n
+    row[RP_NPAR] = ParameterLayout(products=bool(products), bias=bool(bias), com=bool(com), lag0=bool(lag_start)).n
     row[RP_COM] = float(bool(com))
     if not lag_settle_taus >= 0:
         raise ValueError("lag_settle_taus must be ≥ 0")
     row[RP_SETTLE] = float(lag_settle_taus)
+    row[RP_LAG0] = float(bool(lag_start))
     return row
 
 

@@ -159,10 +159,10 @@ from quadadapt.jit import kernel, stack_zeros
 
 from .base import (ANS_BIAS, ANS_ADAPTING, ANS_CI95, ANS_COM, ANS_COM_CI95, ANS_INERTIA, ANS_PRODUCTS, ANS_W1,
                    KIND_RLS, SIG_NU, KernelEstimator, from_rows)
-from .regression import (COM_PRIOR_STD_M, LAG_SETTLE_TAUS, NO_POINT, N_PRIMITIVES, PMAX, POINT_HEAD, REG_P, REG_WIDTH, RP_BIAS,
+from .regression import (COM_PRIOR_STD_M, LAG_SETTLE_TAUS, RP_LAG0, NO_POINT, N_PRIMITIVES, PMAX, POINT_HEAD, REG_P, REG_WIDTH, RP_BIAS,
                          RP_COM, RP_NPAR, RP_PRODUCTS, RS_POINTS, RS_SPAN, ParameterLayout, check_regression,
                          eigh_rows, prior_scale, prior_scale_com, regression_params, regression_reset,
-                         regression_step, regressor_row_com, whiten)
+                         regression_step, regressor_row_full, whiten)
 
 Z95 = 1.959963984540054  # two-sided 95 % quantile of the standard normal
 
@@ -353,6 +353,9 @@ def _reset(state: np.ndarray, params: np.ndarray, w1_0: np.ndarray, inertia_0: n
         if rp[RP_COM] != 0.0:
             prior_scale_com(state[i, R_SCALE:R_SCALE + PMAX], rp[RP_PRODUCTS] != 0.0, rp[RP_BIAS] != 0.0,
                             params[i, PR_COM_PRIOR])
+        if rp[RP_LAG0] != 0.0:  # the lag start error δ: a torque, the bias's prior std (regression.py)
+            for j in range(p - 3, p):
+                state[i, R_SCALE + j] = params[i, PR_BIAS_PRIOR]
         for j in range(p):
             state[i, R_P + j * PMAX + j] = 1.0
         state[i, R_PRIOR_W2] = 1.0
@@ -483,8 +486,8 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
             span = st[R_REG + RS_SPAN]
             for a in range(3):
                 prim[a] = shifted_inc[a] / span
-            regressor_row_com(prim, params[i, PR_REG + RP_PRODUCTS] != 0.0,
-                              params[i, PR_REG + RP_BIAS] != 0.0, params[i, PR_REG + RP_COM] != 0.0, head, y_z)
+            regressor_row_full(prim, params[i, PR_REG + RP_PRODUCTS] != 0.0, params[i, PR_REG + RP_BIAS] != 0.0,
+                               params[i, PR_REG + RP_COM] != 0.0, params[i, PR_REG + RP_LAG0] != 0.0, head, y_z)
             whiten(head, y_z, scale, row_std, p, z, y_z)
         elif iv:
             if ready != POINT_HEAD:
@@ -820,7 +823,7 @@ def _answer(state: np.ndarray, params: np.ndarray, out: np.ndarray, iv: bool) ->
                 v = _covariance_entry(state, i, meat, p, r, r)
                 state[i, R_CI95 + r] = Z95 * math.sqrt(v if not (v < 0.0) else 0.0)
             if params[i, PR_REG + RP_COM] != 0.0:
-                kc = p - 2  # the CoM's columns are the last two
+                kc = p - 2 - (3 if params[i, PR_REG + RP_LAG0] != 0.0 else 0)  # the CoM's: before the lag start's
                 for r in range(2):
                     v = _covariance_entry(state, i, meat, p, kc + r, kc + r)
                     state[i, R_COM_CI95 + r] = Z95 * math.sqrt(v if not (v < 0.0) else 0.0)
@@ -839,7 +842,7 @@ def _answer(state: np.ndarray, params: np.ndarray, out: np.ndarray, iv: bool) ->
             out[i, ANS_BIAS + r] = state[i, R_THETA + k + r] if params[i, PR_REG + RP_BIAS] != 0.0 else np.nan
         out[i, ANS_ADAPTING] = 1.0
         if params[i, PR_REG + RP_COM] != 0.0:
-            kc = int(params[i, PR_REG + RP_NPAR]) - 2
+            kc = int(params[i, PR_REG + RP_NPAR]) - 2 - (3 if params[i, PR_REG + RP_LAG0] != 0.0 else 0)
             for r in range(2):
                 out[i, ANS_COM + r] = state[i, R_THETA + kc + r]
                 out[i, ANS_COM_CI95 + r] = state[i, R_COM_CI95 + r]
@@ -886,6 +889,9 @@ class RLSEstimator(KernelEstimator):
     lag_settle_taus: with the lag model, the periods within this many rotor time constants of the
         first sample give no point (regression.py, "Torque source": the trade it makes); 0 (the
         default): they do.
+    lag_start: estimate the lag model's start error δ (3 parameters, N·m; regression.py,
+        "Torque source") instead: the start's periods are kept and the inertia is unbiased by
+        the guessed starting state. Needs the lag model.
     forgetting_time_s: time constant T of exponential forgetting, s (λ = exp(−span/T) per point);
         None: no forgetting (the estimate is the batch LS of all data).
     cov_trace_max: bound on tr P in scaled units (P0 = I has trace p); None: no bound.
@@ -941,8 +947,10 @@ class RLSEstimator(KernelEstimator):
         cusum_drift: float = CUSUM_DRIFT,
         cusum_warmup_points: int = CUSUM_WARMUP_POINTS,
         lag_settle_taus: float = LAG_SETTLE_TAUS,
+        lag_start: bool = False,
     ) -> None:
-        check_regression(form, filter_rate_1_s, window_s, tau_motor_s, bool(products), bool(bias), bool(com))
+        check_regression(form, filter_rate_1_s, window_s, tau_motor_s, bool(products), bool(bias), bool(com),
+                         bool(lag_start))
         if com_prior_std_m <= 0:
             raise ValueError("com_prior_std_m must be positive")
         if min(prior_rel_std, products_prior_rel_std, bias_prior_std_nm, row_std_nm) <= 0:
@@ -959,7 +967,8 @@ class RLSEstimator(KernelEstimator):
         self.window_s = float(window_s)
         self.filter_rate_1_s = float(filter_rate_1_s)
         self.tau_motor_s = tau_motor_s
-        self.layout = ParameterLayout(products=bool(products), bias=bool(bias), com=bool(com))
+        self.layout = ParameterLayout(products=bool(products), bias=bool(bias), com=bool(com), lag0=bool(lag_start))
+        self.lag_start = bool(lag_start)
         self.HAS = frozenset({"ci95"} | ({"products"} if products else set()) | ({"bias"} if bias else set())
                              | ({"com"} if com else set()))
         self.com = bool(com)
@@ -985,7 +994,7 @@ class RLSEstimator(KernelEstimator):
         self.instrument_delay_windows = getattr(self, "instrument_delay_windows", 0)
         row = np.full(RLS_P, np.nan)
         row[PR_REG:PR_REG + REG_P] = regression_params(form, self.filter_rate_1_s, self.window_s, tau_motor_s,
-                                                       products, bias, com, lag_settle_taus)
+                                                       products, bias, com, lag_settle_taus, lag_start)
         for col, value in ((PR_FORGET, forgetting_time_s), (PR_TRACE_MAX, cov_trace_max),
                            (PR_EIG_MAX, cov_eig_max), (PR_RESET_MIN, reset_min_eig)):
             row[col] = np.nan if value is None else float(value)
