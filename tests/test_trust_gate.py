@@ -79,6 +79,8 @@ def test_the_gate_starts_at_the_prior_and_never_opens_on_untrusted_answers():
     assert g.summary(0)["first_trusted_s"] is None
 
 
+# The flight the benchmark lost, with the preset of then (the shifted-instrument IV, now the
+# suite's iv-shift row; the preset on the triangle form does not diverge here without the gate).
 FIGURE8_RECOMMENDED = """
 name: figure8-ideal-s1-control-recommended
 seed: 1
@@ -93,7 +95,7 @@ trajectory:
   yaw: {type: sine, amplitude_rad: 1.2, period_s: 5.0}
 initial_state: {attitude: trajectory, random_body_rates_rad_s: 0.14444444444444446}
 estimators:
-- {type: recommended, name: recommended, row_std_nm: 0.001}
+- {type: iv, name: recommended, torque: lagged, com: true, ci_hac: true, cusum_threshold: 16.0, instrument_shift_periods: 1, row_std_nm: 0.001}
 simulation: {integrator: rk4, timestep_s: 0.0005, control_rate_hz: 1000, duration_s: 1.0}
 logging: {rate_hz: 100, rerun: false}
 """
