@@ -672,9 +672,9 @@ def _unique_names(estimators: tuple) -> tuple:
 # The recommended configuration for a real vehicle (docs/estimation.md leads with it): a named
 # preset that the schema resolves into an RLS section with these options; any option given beside
 # ``type: recommended`` replaces the preset's. Why each: the triangle form (estimators/regression.py)
-# averages the gyro noise out of the regressor, so least squares is no longer attenuated by it
-# (at 1 kHz and 50 ms, 50 samples per half: the errors-in-variables bias falls fifty-fold) and
-# needs no instrument; the lag model and the CoM are what a real vehicle's torque holds; ci_hac
+# averages the gyro noise out of the regressor, so least squares is hardly attenuated by it any
+# more (the errors-in-variables bias falls roughly m-fold, m the samples per half: 50 at 1 kHz)
+# and needs no instrument; the lag model and the CoM are what a real vehicle's torque holds; ci_hac
 # calibrates the interval (its lag-1 term is the triangle's overlap); the change test
 # re-converges after a payload drop (estimators/rls.py). Measured against the shifted-instrument
 # IV that was the preset before (the standard benchmark, docs/estimation.md): ten times closer

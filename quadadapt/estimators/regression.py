@@ -43,9 +43,10 @@ in the same sense:
   as exact as they are. What it changes is where the gyro noise enters: the window form's rate
   increment holds the noise of its two end samples only, (n_end − n_start)/W, the triangle's
   every sample of its span with weight ±1/m, i.e. the difference of two m-sample means of the
-  noise, √m times smaller (at 1 kHz and m = 100, ten-fold). Errors in variables attenuate least
-  squares by var(noise in Φ)/var(Φ), so that bias falls m-fold, to below 0.1 % on the realistic
-  IMU with m = 100, and plain RLS needs no instrument. Consecutive points share half their span:
+  noise, √m times smaller (at 1 kHz and m = 50, seven-fold). Errors in variables attenuate least
+  squares by var(noise in Φ)/var(Φ), so that bias falls roughly m-fold or more (the oracle: 7×
+  at m = 10, 49× at m = 20, tests/test_triangle_form.py; it does not vanish with more data), to
+  below the variance on the realistic IMU with m = 50, and plain RLS needs no instrument. Consecutive points share half their span:
   under white torque errors their residuals correlate at lag 1 only (ρ = 1/4; −1/2 for the gyro
   noise's part), which the ``ci_hac`` interval's Newey–West lag-1 term covers exactly. The
   points lag their window by one window (the point completed at the end of window k spans
