@@ -356,3 +356,15 @@ def test_the_interpreted_kernels_give_the_same_numbers(tmp_path):
     code = _REFERENCE.format(tests=str(Path(__file__).resolve().parent), out=str(out))
     subprocess.run([sys.executable, "-c", code], env=env, check=True, timeout=300)
     np.testing.assert_array_equal(np.load(out), _batch_record(_mixed(), [5, 6, 7, 8], 1200))
+
+
+def test_an_empty_gust_entry_is_an_error_not_a_gust_of_defaults():
+    """``gusts: [null]`` (found by the schema fuzz): one line naming the entry, not a silent
+    zero-amplitude gust."""
+    import pytest
+
+    from quadadapt.config.schema import parse_scenario
+    from quadadapt.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"wind\.gusts: entry 1 is empty"):
+        parse_scenario({"wind": {"gusts": [{"amplitude_m_s": 1.0}, None]}})

@@ -163,6 +163,9 @@ def _gust_list(value: Any) -> Any:
     if isinstance(value, (list, tuple)):
         if len(value) > MAX_GUSTS:
             raise fail(f"at most {MAX_GUSTS} gusts, got {len(value)}")
+        for i, gust in enumerate(value):
+            if gust is None:  # not a gust of every default (its amplitude would be 0): say what is missing
+                raise fail(f"entry {i} is empty: a gust needs at least its amplitude_m_s")
         return tuple(value)
     raise fail(f"expected a list of gusts, got {type(value).__name__} {short(value)}")
 
