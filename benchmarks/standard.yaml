@@ -127,7 +127,7 @@ seeds:
 # iv-shift, is the preset before the triangle form (the shifted-instrument IV), kept for the
 # comparison.
 estimators:
-  - {type: rls, name: recommended, form: triangle, window_s: 0.05, torque: lagged, com: true, ci_hac: true, cusum_threshold: 16.0}
+  - {type: rls, name: recommended, form: triangle, window_s: 0.05, torque: lagged, com: true, lag_start: true, ci_hac: true, cusum_threshold: 14.0}
   - {type: iv, name: iv-shift, torque: lagged, com: true, ci_hac: true, cusum_threshold: 16.0, instrument_shift_periods: 1}
   - {type: rls, torque: lagged, bias: true}
   - {type: iv, torque: lagged, bias: true}

@@ -73,6 +73,19 @@ def _err_pct(track: np.ndarray, k: int, truth: np.ndarray) -> np.ndarray:
     return np.abs(track[k] / truth - 1.0).max(axis=1) * 100.0
 
 
+class PresetCore(RLSEstimator):
+    """The recommended preset's regression and change test: the triangle form, ci_hac and its
+    threshold (config/schema.py RECOMMENDED_CUSUM_THRESHOLD, 14), whatever the test passes."""
+
+    name = "preset-core"
+
+    def __init__(self, **kwargs) -> None:
+        from quadadapt.config.schema import RECOMMENDED_CUSUM_THRESHOLD
+
+        kwargs["cusum_threshold"] = None if kwargs.get("cusum_threshold") is None else RECOMMENDED_CUSUM_THRESHOLD
+        super().__init__(form="triangle", ci_hac=True, **kwargs)
+
+
 class TriangleRLS(RLSEstimator):
     """RLS on the triangle form with the calibrated interval (the recommended preset's core)."""
 
@@ -91,7 +104,7 @@ def stepped():
     return simulate(200, 8.0, seed=7, noise_nm=3e-4)
 
 
-@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator, TriangleRLS])
+@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator, TriangleRLS, PresetCore])
 def test_step_detected_and_reconverged(stepped, cls):
     """Every flight alarms within 0.75 s of the step (measured: 0.2-0.5 s); 1.5 s after it the
     estimate is within 2 % of the new truth on every axis of every flight (measured: max 0.7 %
@@ -123,7 +136,7 @@ def change_free():
     return simulate(200, 20.0, seed=9, step_s=None, noise_nm=1e-3)
 
 
-@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator, TriangleRLS])
+@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator, TriangleRLS, PresetCore])
 def test_no_false_alarm_on_200_change_free_flights(change_free, cls):
     """No alarm in 200 × 20 s at the default threshold (a false-alarm rate below 1/4000 s, as
     an upper bound with zero seen: < 3/(200·20 s) at 95 %), and with no alarm the test changes
@@ -139,7 +152,7 @@ def test_noise_free_flights_give_no_alarm_either():
     """Noise-free data: the residual is the quadrature's smooth error, correlated over many
     windows; normalised by its long-run std it raises no alarm (it did before that)."""
     data = simulate(50, 20.0, seed=3, step_s=None)
-    for cls in (RLSEstimator, IVEstimator):
+    for cls in (RLSEstimator, IVEstimator, PresetCore):
         est = cls(cusum_threshold=CUSUM_THRESHOLD)
         fly(est, data)
         assert est.n_alarms == 0, cls.name
@@ -250,10 +263,11 @@ def test_recommended_preset_resolves_to_the_triangle_rls_with_every_real_vehicle
 
     sc = _zoo(type="recommended")
     sec = sc.estimators[0]
-    assert (sec.type, sec.name, sec.form, sec.window_s, sec.torque, sec.com, sec.ci_hac, sec.cusum_threshold) == \
-        ("rls", "recommended", "triangle", 0.05, "lagged", True, True, CUSUM_THRESHOLD)
+    assert (sec.type, sec.name, sec.form, sec.window_s, sec.torque, sec.com, sec.lag_start, sec.ci_hac,
+            sec.cusum_threshold) == ("rls", "recommended", "triangle", 0.05, "lagged", True, True, True, 14.0)
     est = _zoo_estimator(sec, sc)
     assert type(est) is RLSEstimator and est.tau_motor_s == sc.rotors.tau_m_s and est.form == "triangle"
+    assert est.lag_start and est.layout.names[-3:] == ("dtx", "dty", "dtz")
     override = _zoo(type="recommended", name="rec2", window_s=0.1, cusum_threshold=None).estimators[0]
     assert (override.name, override.window_s, override.cusum_threshold, override.com) == ("rec2", 0.1, None, True)
 
@@ -293,8 +307,8 @@ def test_update_cost_of_the_recommended_configuration():
                                 np.full(n, 3.0)), n, sig[k])
     cost = {}
     configs = {"iv": lambda: IVEstimator(),
-               "recommended": lambda: RLSEstimator(form="triangle", com=True, ci_hac=True, tau_motor_s=0.02,
-                                                   cusum_threshold=CUSUM_THRESHOLD)}
+               "recommended": lambda: RLSEstimator(form="triangle", com=True, lag_start=True, ci_hac=True,
+                                                   tau_motor_s=0.02, cusum_threshold=14.0)}
     for name, make in configs.items():
         est = make()
         upd, ans = type(est).update_kernel, type(est).answer_kernel

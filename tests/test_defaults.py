@@ -317,7 +317,8 @@ def test_the_change_test_and_the_recommended_preset_are_todays():
     assert (rls.CUSUM_DRIFT, rls.CUSUM_THRESHOLD, rls.CUSUM_WARMUP_POINTS, rls.CUSUM_CLIP, rls.CUSUM_RHO_MAX) == \
         (0.5, 16.0, 10, 3.0, 0.9)
     assert S.RECOMMENDED_ESTIMATOR == {"type": "rls", "name": "recommended", "form": "triangle", "window_s": 0.05,
-                                       "torque": "lagged", "com": True, "ci_hac": True, "cusum_threshold": 16.0}
+                                       "torque": "lagged", "com": True, "lag_start": True, "ci_hac": True,
+                                       "cusum_threshold": 14.0}
     from quadadapt.results import identify_log
 
     assert identify_log.LOG_RECOMMENDED == {"type": "iv", "name": "recommended", "form": "window", "window_s": 0.05,

@@ -680,10 +680,17 @@ def _unique_names(estimators: tuple) -> tuple:
 # IV that was the preset before (the standard benchmark, docs/estimation.md): ten times closer
 # under the realistic IMU, and the change test now alarms on the real-vehicle case. On a recorded
 # log, identify-log flies its own recipe (results/identify_log.py LOG_RECOMMENDED).
+# lag_start: the lag model's unknown starting torque estimated (estimators/regression.py): without
+# it the settled-start guess left Ix 0.03-0.24 % low under the lag, narrower than the interval.
+# The change test's threshold is 14, not the sections' 16: with lag_start, 16 missed the drop on
+# one of 80 drop flights of the standard suite's exciting paths, 14 on none, with 3 alarms on its
+# 250 change-free flights (16 without lag_start: 2) and none on the 200 change-free oracle flights
+# (tests/test_change_detection.py).
 RECOMMENDED = "recommended"
+RECOMMENDED_CUSUM_THRESHOLD = 14.0
 RECOMMENDED_ESTIMATOR: dict[str, Any] = {"type": "rls", "name": RECOMMENDED, "form": "triangle", "window_s": 0.05,
-                                         "torque": "lagged", "com": True, "ci_hac": True,
-                                         "cusum_threshold": CUSUM_THRESHOLD}
+                                         "torque": "lagged", "com": True, "lag_start": True, "ci_hac": True,
+                                         "cusum_threshold": RECOMMENDED_CUSUM_THRESHOLD}
 
 
 def resolve_preset(entry: Any) -> Any:
