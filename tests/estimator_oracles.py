@@ -261,3 +261,19 @@ def fly_closed_loop(
             nu = nu + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
         hist[k] = est.inertia_kg_m2
     return hist
+
+
+def interpreted_json(snippet: str):
+    """Run ``snippet`` (Python source printing JSON on its last line) in a fresh interpreter with
+    NUMBA_DISABLE_JIT=1 from the repository root, and return that parsed line: the reference
+    path's numbers, for the interpreted = compiled tests."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    done = subprocess.run([sys.executable, "-c", snippet], cwd=root, env={**os.environ, "NUMBA_DISABLE_JIT": "1"},
+                          capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator_oracles import rk4_diag
+from estimator_oracles import interpreted_json, rk4_diag
 from quadadapt.estimators.base import RateSignals, w1_from_inertia
 from quadadapt.estimators.iv import IVEstimator
 from quadadapt.estimators.rls import CUSUM_THRESHOLD, RLSEstimator
@@ -235,17 +235,7 @@ print(json.dumps(out))
 def test_change_kernels_interpreted_give_the_compiled_numbers():
     """NUMBA_DISABLE_JIT=1 runs the change test as plain Python: the same answers and state
     (with alarms: the short flights alarm at the step). Measured: about 6 s."""
-    import json
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    done = subprocess.run([sys.executable, "-c", _INTERPRETED], cwd=root, env=env, capture_output=True, text=True,
-                          check=True)
-    interpreted = json.loads(done.stdout.strip().splitlines()[-1])
+    interpreted = interpreted_json(_INTERPRETED)
     data = simulate(2, 1.6, seed=21, step_s=1.0, noise_nm=3e-4)
     for name, cls in (("rls", RLSEstimator), ("iv", IVEstimator)):
         for hac in (False, True):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator_oracles import rk4_diag
+from estimator_oracles import interpreted_json, rk4_diag
 from quadadapt.estimators.base import RateSignals, w1_from_inertia
 from quadadapt.estimators.iv import IVEstimator
 from quadadapt.estimators.rls import RLSEstimator
@@ -238,17 +238,7 @@ print(json.dumps(out))
 def test_com_and_hac_kernels_interpreted_give_the_compiled_numbers():
     """NUMBA_DISABLE_JIT=1 runs the new kernel code as plain Python: the same answers (thrust
     lag, CoM columns, the HAC interval)."""
-    import json
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    done = subprocess.run([sys.executable, "-c", _INTERPRETED], cwd=root, env=env, capture_output=True, text=True,
-                          check=True)
-    interpreted = json.loads(done.stdout.strip().splitlines()[-1])
+    interpreted = interpreted_json(_INTERPRETED)
     data = simulate(2, 0.6, seed=21, noise_nm=2e-3, ar1=0.5)
     for name, cls in (("rls", RLSEstimator), ("iv", IVEstimator)):
         est = cls(com=True, bias=True, ci_hac=True, tau_motor_s=0.02)

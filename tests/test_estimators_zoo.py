@@ -15,6 +15,7 @@ from estimator_oracles import (
     NOMINAL,
     TRUE_DIAG,
     fly_closed_loop,
+    interpreted_json,
     reset_batch,
     reset_single,
     run_batch,
@@ -372,17 +373,7 @@ print(json.dumps(out))
 
 def test_rls_and_iv_kernels_interpreted_give_the_compiled_numbers():
     """NUMBA_DISABLE_JIT=1 runs the same kernels as plain Python (the reference path)."""
-    import json
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    done = subprocess.run([sys.executable, "-c", _INTERPRETED], cwd=root, env=env, capture_output=True, text=True,
-                          check=True)
-    interpreted = json.loads(done.stdout.strip().splitlines()[-1])
+    interpreted = interpreted_json(_INTERPRETED)
     for name, (theta, ci, p_mat) in interpreted.items():
         est = NUMPY_NUMBERS[name][0]()
         run_batch(est, stage_data())

@@ -16,7 +16,7 @@ import functools
 import numpy as np
 import pytest
 
-from estimator_oracles import NOMINAL, TRUE_DIAG, run_batch, simulate, tensor
+from estimator_oracles import NOMINAL, TRUE_DIAG, interpreted_json, run_batch, simulate, tensor
 from quadadapt.estimators.iv import IVEstimator
 from quadadapt.estimators.rls import RLSEstimator
 
@@ -136,16 +136,7 @@ print(json.dumps(est.state.tolist()))
 
 
 def test_the_interpreted_kernels_give_the_compiled_numbers():
-    import json
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-    done = subprocess.run([sys.executable, "-c", _INTERPRETED], cwd=root, env={**os.environ, "NUMBA_DISABLE_JIT": "1"},
-                          capture_output=True, text=True, check=True)
-    interpreted = np.asarray(json.loads(done.stdout.strip().splitlines()[-1]))
+    interpreted = np.asarray(interpreted_json(_INTERPRETED))
     data = simulate(tensor(), dt_s=0.005, duration_s=1.0, n_flights=2, seed=4, gyro_noise_rad_s=0.01, tau_motor_s=0.02)
     est = IVEstimator(window_s=0.03, instrument_shift_periods=2, com=True, ci_hac=True, cusum_threshold=4.0,
                       tau_motor_s=0.02)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator_oracles import TRUE_DIAG, run_batch, run_single, simulate, tensor
+from estimator_oracles import TRUE_DIAG, interpreted_json, run_batch, run_single, simulate, tensor
 from quadadapt.estimators.regression import TorqueRegression
 from quadadapt.estimators.rls import RLSEstimator
 
@@ -117,16 +117,7 @@ print(json.dumps(est.state.tolist()))
 
 
 def test_triangle_kernels_interpreted_give_the_compiled_numbers():
-    import json
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-    done = subprocess.run([sys.executable, "-c", _INTERPRETED], cwd=root, env={**os.environ, "NUMBA_DISABLE_JIT": "1"},
-                          capture_output=True, text=True, check=True)
-    interpreted = np.asarray(json.loads(done.stdout.strip().splitlines()[-1]))
+    interpreted = np.asarray(interpreted_json(_INTERPRETED))
     est = _triangle_estimator()
     run_batch(est, simulate(tensor(), dt_s=0.005, duration_s=1.5, n_flights=2, seed=12, gyro_noise_rad_s=0.01))
     np.testing.assert_array_equal(np.nan_to_num(est.state, nan=-7.0), np.nan_to_num(interpreted, nan=-7.0))
