@@ -17,7 +17,10 @@ block between ``<!-- table: zoo -->`` and ``<!-- /table -->``; without it the bl
 The benchmark's tables come from ``quadadapt benchmark`` (600 flights, about 6 minutes), too long
 to fly here: a block between ``<!-- scoreboard: PART -->`` and ``<!-- /scoreboard -->`` is copied
 from the ``scoreboard.md`` given with ``--scoreboard`` (PART ``overall``: its *Overall* table;
-``tables``: everything below its heading). Without ``--scoreboard`` those blocks are left alone.
+``tables``: everything below its heading; ``intervals``: its coverage table). Another suite's
+blocks carry its name (``coverage-intervals``: ``quadadapt benchmark coverage``'s table, with
+``--scoreboard runs/benchmark-coverage/scoreboard.md``). Without ``--scoreboard`` those blocks
+are left alone.
 """
 
 from __future__ import annotations
@@ -99,13 +102,25 @@ def samples(root: Path) -> dict[str, str]:
 
 
 def scoreboard_parts(text: str) -> dict[str, str]:
-    """The parts of a ``scoreboard.md`` that pages copy: ``overall`` (the *Overall* table) and
-    ``tables`` (everything below the heading line)."""
+    """The parts of a ``scoreboard.md`` that pages copy: ``overall`` (the *Overall* table),
+    ``intervals`` (the 95 % interval coverage table, where there is one) and ``tables``
+    (everything below the heading line). The standard suite's parts go by these names; another
+    suite's (the heading's ``suite NAME``) by ``NAME-overall``, ``NAME-intervals``,
+    ``NAME-tables``, so that each board rewrites only its own blocks."""
+    heading = text.split("\n", 1)[0] if text.startswith("#") else ""
     body = text.split("\n", 1)[1].lstrip("\n") if text.startswith("#") else text
     match = re.search(r"\*\*Overall[^\n]*\*\*\n\n((?:\|[^\n]*\n)+)", body)
     if match is None:
         raise ValueError("no **Overall** table in the scoreboard")
-    return {"overall": match.group(1), "tables": body.rstrip("\n") + "\n"}
+    parts = {"overall": match.group(1), "tables": body.rstrip("\n") + "\n"}
+    intervals = re.search(r"\*\*95 % interval coverage[^\n]*\*\*\n\n((?:\|[^\n]*\n)+)", body)
+    if intervals is not None:
+        parts["intervals"] = intervals.group(1)
+    suite = re.search(r"suite (\S+)", heading)
+    name = suite.group(1) if suite else "standard"
+    if name == "standard":
+        return parts
+    return {f"{name}-{k}": v for k, v in parts.items()}
 
 
 # The zoo scenarios in the table's order, with what the row's label adds to the name.
@@ -152,10 +167,15 @@ def rewrite(text: str, got: dict[str, str], board: dict[str, str] | None, tables
     if tables is not None:
         text = TABLE.sub(lambda m: m.group(1) + tables.get(m.group(2), m.group(3)) + m.group(4), text)
     if board is not None:
+        suites = {k.rsplit("-", 1)[0] if "-" in k else "standard" for k in board}
+
         def part(m: re.Match) -> str:
-            if m.group(2) not in board:
-                raise ValueError(f"unknown scoreboard part {m.group(2)!r} (known: {', '.join(board)})")
-            return m.group(1) + board[m.group(2)] + m.group(4)
+            name = m.group(2)
+            if name not in board:
+                if (name.rsplit("-", 1)[0] if "-" in name else "standard") not in suites:
+                    return m.group(0)  # another suite's block: that suite's scoreboard writes it
+                raise ValueError(f"unknown scoreboard part {name!r} (known: {', '.join(board)})")
+            return m.group(1) + board[name] + m.group(4)
 
         text = SCOREBOARD.sub(part, text)
     return text

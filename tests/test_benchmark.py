@@ -108,6 +108,24 @@ def test_reconvergence_after_events_on_a_hand_made_log():
     assert scores.event_times({"events": [{"time_s": 2.0}, {"t_s": 1.0}]}) == [1.0, 2.0]
 
 
+def _wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson's score interval written out (Wilson 1927; Newcombe 1998's method 3)."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return centre - half, centre + half
+
+
+def test_binomial_interval_is_wilsons():
+    for k, n in ((95, 100), (28, 30), (30, 30), (0, 10), (570, 600)):
+        assert scores.binomial_interval(k, n) == pytest.approx(_wilson(k, n), abs=1e-12)
+    assert scores.binomial_interval(10, 10)[1] == 1.0 and scores.binomial_interval(0, 10)[0] == 0.0
+    # a calibrated interval on 30 axis-flights: 0.93-0.97 (28 or 29 of 30) only 60 % of the time
+    from scipy.stats import binom
+
+    assert binom.pmf(28, 30, 0.95) + binom.pmf(29, 30, 0.95) == pytest.approx(0.60, abs=0.01)
+
+
 def test_score_case_and_overall():
     summaries = [_summary([1.0, 3.0, 50.0], within=[0.1, 0.2, None], covers=[True, True, True], not_excited=["z"]),
                  _summary([3.0, 1.0, 60.0], within=[0.3, 0.4, None], covers=[True, False, True], not_excited=["z"])]
@@ -117,6 +135,8 @@ def test_score_case_and_overall():
     assert e["final_error_pct"]["worst_median"] == 3.0  # worst of x, y: 3, 3
     assert e["time_within_2pct_s"]["worst_median"] == pytest.approx(0.3)  # worst of x, y: 0.2, 0.4
     assert e["coverage_95"]["pooled"] == 0.75 and e["coverage_95_not_identifiable"]["pooled"] == 1.0
+    assert e["coverage_95"]["pooled_n"] == 4
+    assert e["coverage_95"]["pooled_ci95"] == pytest.approx(_wilson(3, 4))
     assert e["tracking"] is None  # a shadow does not steer
     over = scores.overall({"a": case, "b": case}, ["rls"])["rls"]
     assert over == {"cases_scored": 2, "worst_error_pct_median_over_cases": 3.0, "cases_within_2pct": 0,
@@ -366,6 +386,27 @@ def test_the_real_vehicle_condition_has_every_piece_on_every_path_and_one_quick_
         # --quick cuts the other conditions to quick.seeds, not to one
         if quick:
             assert sorted({f["seed"] for f in suite.flights if f["condition"] == "lag20"}) == [0, 1]
+
+
+def test_the_coverage_suite_flies_the_standard_suites_noisy_cases_with_more_seeds():
+    """benchmarks/coverage.yaml copies the standard suite's base, overrides, paths and its two
+    noise-driven conditions, and its first two estimators: they must not drift apart."""
+    import yaml
+
+    from quadadapt.campaign.benchmark import find_suite, load_suite
+
+    std = yaml.safe_load(find_suite("standard").read_text())
+    cov = yaml.safe_load(find_suite("coverage").read_text())
+    for key in ("base", "overrides", "scale", "paths"):
+        assert cov[key] == std[key], key
+    assert set(cov["conditions"]) == {"realistic-imu", "real-vehicle"}
+    for name, cond in cov["conditions"].items():
+        assert cond == std["conditions"][name], name
+    assert cov["estimators"] == std["estimators"][:2] and cov["first"] == std["first"]
+    suite = load_suite("coverage")
+    assert {f["kind"] for f in suite.flights} == {"flight"} and suite.control_role == []
+    assert len(suite.flights) == len(STANDARD_PATHS) * 2 * 100
+    assert len(load_suite("coverage", quick=True).flights) == len(STANDARD_PATHS) * 2 * 5
 
 
 def test_control_role_flights_per_estimator_case_and_seed():

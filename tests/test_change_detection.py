@@ -100,16 +100,19 @@ K_AFTER = int(round((STEP_S + 1.5) / DT_S)) - 1  # the last period 1.5 s after t
 
 @pytest.fixture(scope="module")
 def stepped():
-    """200 flights, white told-torque errors of 3e-4 N·m per period, the step at 4 s."""
-    return simulate(200, 8.0, seed=7, noise_nm=3e-4)
+    """1000 flights, white told-torque errors of 3e-4 N·m per period, the step at 4 s (1000: the
+    coverage band below is ±5 binomial sd on 3000 axes; 200 flights made it ±2.2 sd, and a
+    calibrated interval fell outside it by chance: 0.927)."""
+    return simulate(1000, 8.0, seed=7, noise_nm=3e-4)
 
 
 @pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator, TriangleRLS, PresetCore])
 def test_step_detected_and_reconverged(stepped, cls):
-    """Every flight alarms within 0.75 s of the step (measured: 0.2-0.5 s); 1.5 s after it the
-    estimate is within 2 % of the new truth on every axis of every flight (measured: max 0.7 %
-    RLS, 0.8 % IV) and the 95 % intervals at the end hold it on 0.93-0.97 of the axes (they are
-    those of the data since the alarm); without the test it averages the two plants (> 2 %)."""
+    """Every flight alarms within 0.75 s of the step (measured: 0.15-0.5 s); 1.5 s after it the
+    estimate is within 2 % of the new truth on every axis of every flight (measured: max 0.83 %
+    RLS, 0.83 % IV, 0.80 % triangle) and the 95 % intervals at the end hold it on 0.93-0.97 of
+    the axes (they are those of the data since the alarm; measured 0.948-0.960); without the test
+    it averages the two plants (> 2 %)."""
     est = cls(cusum_threshold=CUSUM_THRESHOLD)
     track = fly(est, stepped, record=True)
     alarms = est.alarm_times_s()

@@ -170,7 +170,7 @@ def ar1():
 @pytest.mark.parametrize("hac", [False, True])
 def test_coverage_white_noise(white, cls, hac):
     """White errors of known density: both intervals are calibrated, 200 flights × 5 parameters
-    (measured: RLS 0.952 old, 0.946 HAC; IV 0.938, 0.939)."""
+    (measured: RLS 0.952 old, 0.948 HAC; IV 0.938, 0.943)."""
     est = cls(com=True, ci_hac=hac)
     fly(est, white)
     print(f"\nwhite noise, {cls.name}, ci_hac={hac}: coverage {coverage(est, True):.3f}")
@@ -187,6 +187,59 @@ def test_coverage_ar1_noise(ar1, cls):
     print(f"\nAR(1) noise, {cls.name}: coverage old {coverage(old, True):.3f}, ci_hac {coverage(new, True):.3f}")
     assert coverage(old, True) < 0.90  # measured: RLS 0.713, IV 0.859 (its MA(1) lag term helps a little)
     assert 0.93 <= coverage(new, True) <= 0.97
+
+
+@pytest.fixture(scope="module")
+def short_flights():
+    return {d: simulate(300, d, seed=21, noise_nm=3e-3) for d in (0.5, 1.0)}
+
+
+@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator])
+def test_ci_hac_holds_on_short_flights(short_flights, cls):
+    """0.5 s and 1 s flights (10 and 20 windows), white errors: the fitted residuals' lag-1
+    autocovariance is biased low by the fit (−s²·tr(P·H) per axis), which ci_hac adds back.
+    Measured over these 300 flights × 5 parameters: 0.5 s RLS 0.921, IV 0.939; 1 s 0.933, 0.941
+    (the inertia axes alone before the correction: 0.866, 0.900; 0.918, 0.923). On 10 windows
+    the normal quantile itself is short (Student's t at 8 dof is 2.3, not 1.96)."""
+    for duration, floor in ((0.5, 0.90), (1.0, 0.92)):
+        est = cls(com=True, ci_hac=True)
+        fly(est, short_flights[duration])
+        print(f"\n{cls.name}, {duration} s: coverage {coverage(est, True):.3f}")
+        assert floor <= coverage(est, True) <= 0.97
+
+
+@pytest.mark.parametrize("cls", [RLSEstimator, IVEstimator])
+def test_ci_hac_prior_term_is_its_posterior_mean_square(cls):
+    """With ci_hac the prior's term of the sandwich is w·diag((θ̃ − θ̃0)² + P_jj) (scaled units),
+    not w·I: a prior that is exactly right (here the CoM at 0) no longer widens every interval
+    it correlates with. Checked against the sandwich rebuilt from the estimator's own P, θ, θ0
+    and σ, and against the data-only sandwich (the prior's weight set to 0); without ci_hac the
+    term stays w·I."""
+    from quadadapt.estimators import rls as m
+
+    data = simulate(4, 0.6, seed=3, com_m=(0.0, 0.0), noise_nm=3e-3)  # 12 windows: the prior still matters
+    for hac in (True, False):
+        est = cls(com=True, ci_hac=hac)
+        fly(est, data)
+        p = est.layout.n
+        full = est.covariance_rows()
+        data_only = est.state.copy()
+        data_only[:, m.R_PRIOR_W2] = 0.0
+        no_prior = np.zeros((est.n_flights, m.PMAX, m.PMAX))
+        type(est).covariance_kernel(data_only, est.params, no_prior)
+        for i in range(est.n_flights):
+            st = est.state[i]
+            big_p = st[m.R_P:m.R_P + m.PP].reshape(m.PMAX, m.PMAX)[:p, :p]
+            sigma = st[m.R_SCALE:m.R_SCALE + p]
+            d = (st[m.R_THETA:m.R_THETA + p] - st[m.R_THETA0:m.R_THETA0 + p]) / sigma
+            term = d * d + np.clip(np.diag(big_p), 0.0, None) if hac else np.ones(p)
+            def prior(t: np.ndarray) -> np.ndarray:
+                return np.diag(sigma) @ big_p @ (st[m.R_PRIOR_W2] * np.diag(t)) @ big_p.T @ np.diag(sigma)
+
+            assert np.allclose(full[i], no_prior[i, :p, :p] + prior(term), rtol=1e-10, atol=0.0)
+            if hac:  # the CoM's prior is exact and the data have moved every estimate less than σ
+                assert np.all(term < 1.0)
+                assert np.all(np.diag(full[i]) < np.diag(no_prior[i, :p, :p] + prior(np.ones(p))))
 
 
 # ---------------------------------------------------------------------------- the schema

@@ -208,7 +208,7 @@ def test_the_link_check_can_fail(tmp_path):
 
 
 # ---------------------------------------------------------------------------- the scoreboard copies
-BOARD = """### Scoreboard: suite toy
+BOARD = """### Scoreboard: suite standard
 
 1 cases × 2 seeds, 2 s flights.
 
@@ -237,6 +237,16 @@ def test_scoreboard_blocks_are_copied_from_the_scoreboard():
         samples.rewrite("<!-- scoreboard: nope -->\n<!-- /scoreboard -->", {}, parts)
     with pytest.raises(ValueError, match="no \\*\\*Overall"):
         samples.scoreboard_parts("### Scoreboard\n\nnothing\n")
+    # another suite's board: its parts carry its name, and each board rewrites only its own blocks
+    other = BOARD.replace("suite standard", "suite coverage") + (
+        "\n**95 % interval coverage: fraction of seeds (...)**\n\n| case | rls |\n|---|---|\n| a/b | 0.95 (0.92–0.97) |\n")
+    theirs = samples.scoreboard_parts(other)
+    assert set(theirs) == {"coverage-overall", "coverage-tables", "coverage-intervals"} and "intervals" not in parts
+    assert theirs["coverage-intervals"] == "| case | rls |\n|---|---|\n| a/b | 0.95 (0.92–0.97) |\n"
+    both = page + "<!-- scoreboard: coverage-intervals -->\n| stale |\n<!-- /scoreboard -->\n"
+    mine = samples.rewrite(both, {}, theirs)
+    assert mine.startswith(page) and theirs["coverage-intervals"] in mine  # the standard block left alone
+    assert samples.rewrite(both, {}, parts).endswith("<!-- scoreboard: coverage-intervals -->\n| stale |\n<!-- /scoreboard -->\n")
 
 
 def test_the_readme_overall_table_is_the_benchmark_pages():

@@ -820,13 +820,17 @@ def markdown(board: dict[str, Any]) -> str:
     with_ci = [n for n in names if any(c["estimators"][n]["coverage_95"] is not None for c in board["cases"].values())]
     if with_ci:
         lines += ["", "**95 % interval coverage: fraction of seeds whose interval holds the truth, identifiable axes pooled "
-                  "(not identifiable axes in brackets)**", "",
+                  "(in parentheses the binomial 95 % interval of the coverage from this many axis-flights: a calibrated "
+                  "interval is consistent with the row when it holds 0.95; not identifiable axes in brackets)**", "",
                   "| case | " + " | ".join(with_ci) + " |", "|---|" + "---|" * len(with_ci)]
         for case, c in board["cases"].items():
             cells = []
             for n in with_ci:
                 cov, cni = c["estimators"][n]["coverage_95"], c["estimators"][n]["coverage_95_not_identifiable"]
                 text = "—" if cov is None else _fmt(cov.get("pooled"), ".2f")
+                if cov is not None and cov.get("pooled_ci95") is not None:
+                    lo, hi = cov["pooled_ci95"]
+                    text += f" ({lo:.2f}–{hi:.2f})"
                 if cni is not None and cni.get("pooled") is not None:
                     text += f" [{cni['pooled']:.2f}]"
                 cells.append(text)

@@ -42,6 +42,21 @@ changes, as it should. RLS's s²_a then comes from the data residual at the curr
 (the IV's books) instead of the exact cost recursion, whose cost also holds the prior's penalty
 |θ̃ − θ̃0|²: on a flight starting 30-40 % off that penalty is of the order of the whole residual
 sum of a 10 s flight and widened the old interval by it.
+The prior's own term in the middle, w_prior·I, says that the prior's error θ̃0 − θ̃ has the stated
+variance 1 on every parameter; with ``ci_hac`` it is w_prior·diag((θ̃ − θ̃0)² + P_jj) instead, the
+posterior mean of that squared error (the data's account of how wrong the prior was, falling back
+to the stated spread where the data say nothing: P_jj → 1). A prior that is exactly right (the CoM
+at 0, the rotors settled at the start) then stops widening every interval it correlates with
+(measured on the standard benchmark's flights, the RMS of error/σ over the seeds before and
+after: the preset's intervals were 1.1-1.2× wider under the realistic IMU, 1.6× on figure8's Iz
+through the lag start's prior, and 2-2.5× on the noise-free flights with the CoM or the lag
+modelled).
+The lag-1 autocovariance of residuals *fitted* to the same data is biased low by the fit itself
+(the hat matrix: E Σ e_k e_{k−1} = −s²·tr(P·H_a) under white errors), so with ``ci_hac`` c_a is
+taken as (Σ e_k e_{k−1} + s²_a·tr(P·H_a))/(pairs − p/3). Negligible on a 10 s flight (200
+points); on a 0.5 s one (10 windows) it had made the interval 20-30 % too narrow (the inertia
+axes of tests/test_com_and_intervals.py's short white-error flights: RLS 0.87 → 0.92, IV
+0.90 → 0.94; 1 s: 0.92 → 0.94, 0.92 → 0.95).
 
 CoM (``com``, regression.py): θ gains (rx, ry) (m), prior std ``com_prior_std_m``; the answer
 row's ANS_COM (rx, ry, NaN) and ANS_COM_CI95 (the sandwich's intervals of rx, ry).
@@ -741,13 +756,21 @@ def _sandwich(state: np.ndarray, params: np.ndarray, i: int, iv: bool, meat: np.
         dof = st[R_ROWS + a] - third
         s2[a] = st[R_COST + a] / (dof if not (dof < 1.0) else 1.0)
     w2 = st[R_PRIOR_W2]
+    hac = params[i, PR_CI_HAC] != 0.0
     for j in range(p):
         for k in range(p):
             acc = 0.0
             for a in range(3):
                 acc += s2[a] * st[R_GRAM + a * PP + j * PMAX + k]
-            meat[j, k] = (w2 if j == k else 0.0) + acc
-    hac = params[i, PR_CI_HAC] != 0.0
+            meat[j, k] = acc
+        # The prior's pseudo-observation: its error θ̃0 − θ̃ has variance 1 as the prior states it;
+        # with ci_hac, its posterior mean square (θ̃ − θ̃0)² + P_jj instead (module docstring).
+        prior_var = 1.0
+        if hac:
+            d = (st[R_THETA + j] - st[R_THETA0 + j]) / st[R_SCALE + j]
+            pjj = st[R_P + j * PMAX + j]
+            prior_var = d * d + (pjj if pjj > 0.0 else 0.0)
+        meat[j, j] = meat[j, j] + w2 * prior_var
     if iv or hac:
         for j in range(p):
             th[j] = st[R_THETA + j] / st[R_SCALE + j]
@@ -759,7 +782,18 @@ def _sandwich(state: np.ndarray, params: np.ndarray, i: int, iv: bool, meat: np.
             for j in range(p):
                 for k in range(p):
                     quad += th[j] * st[I_SFF1 + a * PP + j * PMAX + k] * th[k]
-            ca = (st[I_SYY1 + a] - lin + quad) / dof
+            s1 = st[I_SYY1 + a] - lin + quad
+            if hac:
+                # Fitted residuals are correlated by the fit itself: E Σ e_k e_{k−1} = −s²·tr(P·H_a)
+                # for white errors (the hat matrix's lag-1 part), −0.1 to −0.2 of s² per pair on
+                # a 0.5 s flight; adding it back keeps short flights' intervals from shrinking
+                # (the IV: its own P and the instruments' lag-1 gram, the same to first order).
+                lev = 0.0
+                for j in range(p):
+                    for k in range(p):
+                        lev += st[R_P + j * PMAX + k] * st[I_GRAM1 + a * PP + k * PMAX + j]
+                s1 += s2[a] * lev
+            ca = s1 / dof
             # A valid MA(1) autocovariance has |γ1| ≤ γ0/2; within it the meat is positive
             # semidefinite (an unclipped sample estimate can make a variance negative).
             lo, hi = -0.5 * s2[a], (RHO_MAX if hac else 0.5) * s2[a]

@@ -162,9 +162,22 @@ def _covers(summary: dict, estimator: str) -> list[bool] | None:
     return e.get("covers_truth")
 
 
+def binomial_interval(k: int, n: int) -> tuple[float, float]:
+    """The Wilson 95 % interval of a fraction k/n (Wilson 1927; SciPy's binomtest): where a
+    coverage measured on n trials can lie by chance. At 30 trials a calibrated 95 % interval
+    measures 0.93-0.97 (28 or 29 of 30) only 60 % of the time."""
+    from scipy.stats import binomtest  # SciPy is a dependency already (numba's LAPACK)
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=0.95, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
 def coverage(summaries: Sequence[dict], estimator: str, axes_mask: Sequence[bool] | None = None) -> dict[str, Any] | None:
     """Fraction of seeds whose 95 % interval holds the truth, per axis, and over the axes of
-    ``axes_mask`` pooled; None when the estimator gives no intervals."""
+    ``axes_mask`` pooled, with the pooled count (``pooled_n`` axis-flights) and its binomial 95 %
+    interval (``pooled_ci95``, :func:`binomial_interval`; the axes counted as independent trials,
+    which flights that differ only in the initial rates are not); None when the estimator gives
+    no intervals."""
     covers = [_covers(s, estimator) for s in summaries]
     covers = [c for c in covers if c is not None]
     if not covers:
@@ -174,6 +187,8 @@ def coverage(summaries: Sequence[dict], estimator: str, axes_mask: Sequence[bool
     if axes_mask is not None:
         mask = np.asarray(axes_mask, dtype=bool)
         out["pooled"] = float(arr[:, mask].mean()) if mask.any() else None
+        out["pooled_n"] = int(arr[:, mask].size)
+        out["pooled_ci95"] = list(binomial_interval(int(arr[:, mask].sum()), arr[:, mask].size)) if mask.any() else None
     return out
 
 
