@@ -278,6 +278,43 @@ def test_drem_converges_from_away_on_exact_points_and_delta_is_a_conditioning_me
     assert 0.0 < row[drem_mod.D_DELTA] <= 1.0
 
 
+@pytest.mark.parametrize("products, bias", [(False, False), (True, True)], ids=["p3", "p9"])
+@pytest.mark.parametrize("rank", ["full", "deficient", "unexcited"])
+def test_drem_mixing_is_the_adjugate_of_the_normalised_extension(products, bias, rank):
+    """One DREM step against numpy: Δ = det(Ω_n), 𝒴 = adj(Ω_n)·Y_n (Ω_n = Ω/(tr Ω/p), adj = Δ·Ω_n⁻¹
+    on a positive definite Ω, the Cholesky path), and θ̃_i stepped by the exact scalar flow; on a
+    rank-deficient Ω (the eigen path, or a pivot at rounding) Δ = 0 and θ stays where it is."""
+    est = DREMEstimator(products=products, bias=bias, rate_1_s=50.0)
+    row = _reset_one(est, 1.2 * I_TRUE)
+    p = est.layout.n
+    rng = np.random.default_rng(4)
+    a = rng.normal(size=(p, p if rank == "full" else p - 2))
+    omega = a @ a.T + (0.3 * np.eye(p) if rank == "full" else 0.0)
+    if rank == "unexcited":  # a parameter no point has touched: an exact zero pivot, the eigen path
+        omega = a[:, :1] @ a[:, :1].T + np.eye(p)
+        omega[-1, :] = omega[:, -1] = 0.0
+    yv = rng.normal(size=p)
+    row[drem_mod.D_OMEGA:drem_mod.D_OMEGA + PMAX * PMAX].reshape(PMAX, PMAX)[:p, :p] = omega
+    row[drem_mod.D_YV:drem_mod.D_YV + p] = yv
+    theta0 = row[Z_THETA:Z_THETA + p] / row[Z_SCALE:Z_SCALE + p]
+    prm = est.params[0]
+    drem_mod.drem_step(row, prm, np.zeros((3, PMAX)), np.zeros(3), DT)  # no new point: Ω, Y decay by g
+    g = np.exp(-prm[drem_mod.D_MU] * DT)
+    c = np.trace(g * omega) / p
+    omega_n, y_n = g * omega / c, g * yv / c
+    delta = np.linalg.det(omega_n)
+    if rank != "full":  # zero to rounding (a pivot can come out 1e-17 instead of 0)
+        assert 0.0 <= row[drem_mod.D_DELTA] < 1e-12
+        np.testing.assert_allclose(row[Z_THETA:Z_THETA + p] / row[Z_SCALE:Z_SCALE + p], theta0, rtol=1e-12)
+        return
+    mixed = delta * np.linalg.solve(omega_n, y_n)
+    k, floor = prm[drem_mod.D_RATE], prm[drem_mod.D_FLOOR]
+    x = k * delta * delta / (delta * delta + floor) * DT
+    step = DT * (-np.expm1(-x) / x) * k * delta * (mixed - delta * theta0) / (delta * delta + floor)
+    assert row[drem_mod.D_DELTA] == pytest.approx(delta, rel=1e-12)
+    np.testing.assert_allclose(row[Z_THETA:Z_THETA + p] / row[Z_SCALE:Z_SCALE + p], theta0 + step, rtol=1e-12)
+
+
 def test_the_concurrent_stack_information_never_falls_once_full():
     """Singular value maximisation: after the stack is full, λ_min of Σ Φ̃ᵀΦ̃ never decreases;
     clear_stack empties it (λ_min 0) and keeps θ."""

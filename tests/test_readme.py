@@ -111,6 +111,7 @@ COMMANDS: dict[str, object] = {
     "quadadapt benchmark":
         "the standard suite's 600 flights take about 6 minutes on 2 cores; its --quick form is run (slow)",
     "quadadapt benchmark --quick": (SLOW, "benchmark --quick"),
+    "quadadapt benchmark coverage": "benchmark coverage --quick --out runs/bm-coverage",  # 50 flights of 2 s
     "quadadapt benchmark --quick --workers 2":
         "the quick suite again on a local Dask cluster; tests/test_benchmark.py compares its scoreboard with the "
         "local run's",

@@ -20,7 +20,9 @@ Mixing: multiply by the adjugate, adj(Ω)·Ω = det(Ω)·I, giving p decoupled s
     𝒴_i = Δ·θ̃_i,   Δ = det(Ω_n),   𝒴 = adj(Ω_n)·Y_n,   Ω_n = Ω/(tr Ω / p), Y_n = Y/(tr Ω / p)
 
 (the normalisation by the mean eigenvalue makes Δ ∈ [0, 1] a pure conditioning measure). For the
-symmetric Ω_n = Q·Λ·Qᵀ the adjugate is Q·diag(Π_{j≠i} λ_j)·Qᵀ, well defined even when Ω_n is singular.
+positive definite Ω_n (an exciting path) Δ and 𝒴 = Δ·Ω_n⁻¹·Y_n come from its Cholesky factor; for a
+semidefinite one, from Ω_n = Q·Λ·Qᵀ: the adjugate Q·diag(Π_{j≠i} λ_j)·Qᵀ, well defined when Ω_n is
+singular.
 
 Estimation: one scalar normalised gradient per parameter,
 
@@ -93,30 +95,75 @@ def drem_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.ndarray
     mean_eig = trace / p
     ok = mean_eig > 0
     c = mean_eig if ok else 1.0
-    sym = np.empty((1, p, p))
-    for j in range(p):
-        for k in range(p):
-            sym[0, j, k] = 0.5 * (row[D_OMEGA + j * PMAX + k] / c + row[D_OMEGA + k * PMAX + j] / c)
-    lam_rows, q_rows = eigh_rows(sym)
-    lam, q = lam_rows[0], q_rows[0]
-    delta = 1.0
-    for j in range(p):
-        if lam[j] < 0.0:  # PSD up to roundoff (NaN stays NaN)
-            lam[j] = 0.0
-        delta *= lam[j]
-    # adj(Ω_n) = Q·diag(Π_{j≠i} λ_j)·Qᵀ, the products from prefix and suffix products (no
-    # division: λ may be 0).
-    others = stack_zeros(PMAX)
-    prefix = 1.0
-    for j in range(p):
-        others[j] = prefix
-        prefix *= lam[j]
-    suffix = 1.0
-    for j in range(p - 1, -1, -1):
-        others[j] = others[j] * suffix
-        suffix *= lam[j]
-    if not ok:
-        delta = 0.0
+    delta = 0.0
+    mixed = stack_zeros(PMAX)  # 𝒴 = adj(Ω_n)·Y_n
+    if ok:
+        # Ω_n positive definite (the exciting case): Cholesky Ω_n = L·Lᵀ, Δ = Π L_jj², and
+        # adj(Ω_n)·Y_n = Δ·Ω_n⁻¹·Y_n by two triangular solves: p³/6 flops in place of an eigen-
+        # decomposition (numba's LAPACK eigh cost 1.96 µs a period).
+        chol = stack_zeros((PMAX, PMAX))
+        definite = True
+        for j in range(p):
+            for k in range(j + 1):
+                acc = 0.5 * (row[D_OMEGA + j * PMAX + k] / c + row[D_OMEGA + k * PMAX + j] / c)
+                for m in range(k):
+                    acc -= chol[j, m] * chol[k, m]
+                if k < j:
+                    chol[j, k] = acc / chol[k, k]
+                elif acc > 0.0:
+                    chol[j, j] = math.sqrt(acc)
+                else:
+                    definite = False  # singular or indefinite to rounding: the eigen path below
+            if not definite:
+                break
+        if definite:
+            delta = 1.0
+            for j in range(p):
+                delta *= chol[j, j] * chol[j, j]
+            z = stack_zeros(PMAX)
+            for j in range(p):  # L·z = Y_n
+                acc = row[D_YV + j] / c
+                for k in range(j):
+                    acc -= chol[j, k] * z[k]
+                z[j] = acc / chol[j, j]
+            for j in range(p - 1, -1, -1):  # Lᵀ·x = z
+                acc = z[j]
+                for k in range(j + 1, p):
+                    acc -= chol[k, j] * z[k]
+                z[j] = acc / chol[j, j]
+            for j in range(p):
+                mixed[j] = delta * z[j]
+        else:
+            # Semidefinite: the eigen form, adj(Ω_n) = Q·diag(Π_{j≠i} λ_j)·Qᵀ (λ < 0 clipped to
+            # 0), well defined when Ω_n is singular (then Δ = 0 and the step below is 0 anyway).
+            sym = np.empty((1, p, p))
+            for j in range(p):
+                for k in range(p):
+                    sym[0, j, k] = 0.5 * (row[D_OMEGA + j * PMAX + k] / c + row[D_OMEGA + k * PMAX + j] / c)
+            lam_rows, q_rows = eigh_rows(sym)
+            lam, q = lam_rows[0], q_rows[0]
+            delta = 1.0
+            for j in range(p):
+                if lam[j] < 0.0:  # PSD up to roundoff (NaN stays NaN)
+                    lam[j] = 0.0
+                delta *= lam[j]
+            # The products from prefix and suffix products (no division: λ may be 0).
+            others = stack_zeros(PMAX)
+            prefix = 1.0
+            for j in range(p):
+                others[j] = prefix
+                prefix *= lam[j]
+            suffix = 1.0
+            for j in range(p - 1, -1, -1):
+                others[j] = others[j] * suffix
+                suffix *= lam[j]
+            for i in range(p):
+                acc = 0.0
+                for k in range(p):
+                    yn = row[D_YV + k] / c
+                    for j in range(p):
+                        acc += q[i, j] * others[j] * q[k, j] * yn
+                mixed[i] = acc
     d2 = delta * delta
     floor, rate_k = prm[D_FLOOR], prm[D_RATE]
     r = rate_k * d2 / (d2 + floor)
@@ -124,16 +171,9 @@ def drem_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.ndarray
     # φ1(x) = (1 − e^(−x))/x, the exact step of a scalar linear ODE held over the period.
     phi1 = -math.expm1(-x) / max(x, 1e-300) if x > 1e-12 else 1.0
     for i in range(p):
-        mixed = 0.0
-        if ok:
-            # Summed k outer, j inner: the order of the einsum this replaced (same bits).
-            for k in range(p):
-                yn = row[D_YV + k] / c
-                for j in range(p):
-                    mixed += q[i, j] * others[j] * q[k, j] * yn
         scale = row[Z_SCALE + i]
         theta_s = row[Z_THETA + i] / scale
-        rate = rate_k * delta * (mixed - delta * theta_s) / (d2 + floor)
+        rate = rate_k * delta * (mixed[i] - delta * theta_s) / (d2 + floor)
         theta_s = theta_s + dt_s * phi1 * rate
         row[Z_THETA + i] = theta_s * scale
     row[D_DELTA] = delta
