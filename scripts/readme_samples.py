@@ -123,6 +123,11 @@ def scoreboard_parts(text: str) -> dict[str, str]:
     return {f"{name}-{k}": v for k, v in parts.items()}
 
 
+def part_suite(part: str) -> str:
+    """The suite a scoreboard block's part belongs to: ``NAME-part``'s NAME, else the standard suite."""
+    return part.rsplit("-", 1)[0] if "-" in part else "standard"
+
+
 # The zoo scenarios in the table's order, with what the row's label adds to the name.
 ZOO_ROWS = [("zoo-identify", ""), ("zoo-figure8", ""), ("zoo-lissajous", ""), ("zoo-helix", ""),
             ("zoo-circle-yaw", ""), ("zoo-com-offset", " (1 cm; `bias: true`)"),
@@ -167,12 +172,12 @@ def rewrite(text: str, got: dict[str, str], board: dict[str, str] | None, tables
     if tables is not None:
         text = TABLE.sub(lambda m: m.group(1) + tables.get(m.group(2), m.group(3)) + m.group(4), text)
     if board is not None:
-        suites = {k.rsplit("-", 1)[0] if "-" in k else "standard" for k in board}
+        suites = {part_suite(k) for k in board}
 
         def part(m: re.Match) -> str:
             name = m.group(2)
             if name not in board:
-                if (name.rsplit("-", 1)[0] if "-" in name else "standard") not in suites:
+                if part_suite(name) not in suites:
                     return m.group(0)  # another suite's block: that suite's scoreboard writes it
                 raise ValueError(f"unknown scoreboard part {name!r} (known: {', '.join(board)})")
             return m.group(1) + board[name] + m.group(4)

@@ -75,6 +75,12 @@ def drem_reset(state: np.ndarray, params: np.ndarray, w1_0: np.ndarray, inertia_
 
 
 @kernel
+def _omega_n(row: np.ndarray, j: int, k: int, c: float) -> float:
+    """Ω_n[j, k], symmetrised: Ω/c with c = tr Ω/p."""
+    return 0.5 * (row[D_OMEGA + j * PMAX + k] / c + row[D_OMEGA + k * PMAX + j] / c)
+
+
+@kernel
 def drem_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.ndarray, dt_s: float) -> None:
     """Extension, mixing and the scalar gradients for one flight's point (Φ̃ (3, PMAX), y (3,))."""
     p = int(prm[Q_REG + RP_NPAR])
@@ -105,7 +111,7 @@ def drem_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.ndarray
         definite = True
         for j in range(p):
             for k in range(j + 1):
-                acc = 0.5 * (row[D_OMEGA + j * PMAX + k] / c + row[D_OMEGA + k * PMAX + j] / c)
+                acc = _omega_n(row, j, k, c)
                 for m in range(k):
                     acc -= chol[j, m] * chol[k, m]
                 if k < j:
@@ -139,7 +145,7 @@ def drem_step(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np.ndarray
             sym = np.empty((1, p, p))
             for j in range(p):
                 for k in range(p):
-                    sym[0, j, k] = 0.5 * (row[D_OMEGA + j * PMAX + k] / c + row[D_OMEGA + k * PMAX + j] / c)
+                    sym[0, j, k] = _omega_n(row, j, k, c)
             lam_rows, q_rows = eigh_rows(sym)
             lam, q = lam_rows[0], q_rows[0]
             delta = 1.0

@@ -845,6 +845,12 @@ def rls_covariance(state: np.ndarray, params: np.ndarray, out: np.ndarray) -> No
 
 
 @kernel
+def _com_column(params: np.ndarray, i: int) -> int:
+    """θ's index of rx (ry follows): the CoM's two columns come last, before the lag start's three."""
+    return int(params[i, PR_REG + RP_NPAR]) - 2 - (3 if params[i, PR_REG + RP_LAG0] != 0.0 else 0)
+
+
+@kernel
 def _answer(state: np.ndarray, params: np.ndarray, out: np.ndarray, iv: bool) -> None:
     meat, lag, vec = stack_zeros((PMAX, PMAX)), stack_zeros((PMAX, PMAX)), stack_zeros((3, PMAX))
     for i in range(state.shape[0]):
@@ -857,7 +863,7 @@ def _answer(state: np.ndarray, params: np.ndarray, out: np.ndarray, iv: bool) ->
                 v = _covariance_entry(state, i, meat, p, r, r)
                 state[i, R_CI95 + r] = Z95 * math.sqrt(v if not (v < 0.0) else 0.0)
             if params[i, PR_REG + RP_COM] != 0.0:
-                kc = p - 2 - (3 if params[i, PR_REG + RP_LAG0] != 0.0 else 0)  # the CoM's: before the lag start's
+                kc = _com_column(params, i)
                 for r in range(2):
                     v = _covariance_entry(state, i, meat, p, kc + r, kc + r)
                     state[i, R_COM_CI95 + r] = Z95 * math.sqrt(v if not (v < 0.0) else 0.0)
@@ -876,7 +882,7 @@ def _answer(state: np.ndarray, params: np.ndarray, out: np.ndarray, iv: bool) ->
             out[i, ANS_BIAS + r] = state[i, R_THETA + k + r] if params[i, PR_REG + RP_BIAS] != 0.0 else np.nan
         out[i, ANS_ADAPTING] = 1.0
         if params[i, PR_REG + RP_COM] != 0.0:
-            kc = int(params[i, PR_REG + RP_NPAR]) - 2 - (3 if params[i, PR_REG + RP_LAG0] != 0.0 else 0)
+            kc = _com_column(params, i)
             for r in range(2):
                 out[i, ANS_COM + r] = state[i, R_THETA + kc + r]
                 out[i, ANS_COM_CI95 + r] = state[i, R_COM_CI95 + r]

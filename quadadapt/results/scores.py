@@ -185,10 +185,10 @@ def coverage(summaries: Sequence[dict], estimator: str, axes_mask: Sequence[bool
     arr = np.array(covers, dtype=float)
     out = {"per_axis": arr.mean(axis=0).tolist(), "seeds": len(covers)}
     if axes_mask is not None:
-        mask = np.asarray(axes_mask, dtype=bool)
-        out["pooled"] = float(arr[:, mask].mean()) if mask.any() else None
-        out["pooled_n"] = int(arr[:, mask].size)
-        out["pooled_ci95"] = list(binomial_interval(int(arr[:, mask].sum()), arr[:, mask].size)) if mask.any() else None
+        pooled = arr[:, np.asarray(axes_mask, dtype=bool)]
+        out["pooled"] = float(pooled.mean()) if pooled.size else None
+        out["pooled_n"] = int(pooled.size)
+        out["pooled_ci95"] = list(binomial_interval(int(pooled.sum()), pooled.size)) if pooled.size else None
     return out
 
 
