@@ -281,8 +281,8 @@ def test_the_benchmarks_first_row_is_the_recommended_preset():
 
 
 def test_update_cost_of_the_recommended_configuration():
-    """What the recommended configuration costs per control update, against the plain IV
-    (printed with -s; docs/estimation.md quotes it): the update and answer kernels on a batch of
+    """What the recommended configuration costs per control update, against the plain IV, and
+    DREM's (printed with -s; docs/estimation.md and docs/estimators.md quote them): the update and answer kernels on a batch of
     100 flights, per flight and update (5 ms periods, 50 ms windows: one point every 10 updates).
     The bound is loose (a shared machine); the number is what the doc reports."""
     import time
@@ -299,9 +299,12 @@ def test_update_cost_of_the_recommended_configuration():
                                 (tau[k, :, 0], tau[k, :, 1], tau[k, :, 2]), np.zeros(n, dtype=bool),
                                 np.full(n, 3.0)), n, sig[k])
     cost = {}
+    from quadadapt.estimators.drem import DREMEstimator
+
     configs = {"iv": lambda: IVEstimator(),
                "recommended": lambda: RLSEstimator(form="triangle", com=True, lag_start=True, ci_hac=True,
-                                                   tau_motor_s=0.02, cusum_threshold=14.0)}
+                                                   tau_motor_s=0.02, cusum_threshold=14.0),
+               "drem": lambda: DREMEstimator(), "drem-bias": lambda: DREMEstimator(bias=True)}
     for name, make in configs.items():
         est = make()
         upd, ans = type(est).update_kernel, type(est).answer_kernel
@@ -317,5 +320,6 @@ def test_update_cost_of_the_recommended_configuration():
             best = min(best, (time.perf_counter() - t0) / (k_total * n) * 1e6)
         cost[name] = best
     print(f"\nper flight and control update (batch of {n}): iv {cost['iv']:.3f} µs, "
-          f"recommended {cost['recommended']:.3f} µs")
+          f"recommended {cost['recommended']:.3f} µs, drem {cost['drem']:.3f} µs (p = 3), "
+          f"{cost['drem-bias']:.3f} µs (p = 6)")
     assert cost["recommended"] < 100.0
