@@ -18,6 +18,7 @@ import numpy as np
 
 from quadadapt.campaign.bench import _engine_batches, planned_steps
 from quadadapt.campaign.sweep import Sweep
+from quadadapt.plant.engine import profiler_off
 
 MOVING_QVEL = np.array([0.5, -0.3, 0.1, 1e-3, -1e-3, 1e-3])  # m/s (world), rad/s (body): slow, so it stays upright
 
@@ -32,26 +33,33 @@ def main() -> None:
     ids = [list(range(len(scenarios)))]
     steps, _ = planned_steps(scenarios[0])
     per = scenarios[0].steps_per_control
-    print(f"{len(scenarios)} flights x {steps} steps ({per} per control period), one thread")
-    for _ in range(args.rounds):
-        (b, n), = _engine_batches(scenarios, ids, 1)
-        t0 = time.perf_counter()
-        b.step(nstep=n)
-        one = time.perf_counter() - t0
-        (b, n), = _engine_batches(scenarios, ids, 1)
-        t0 = time.perf_counter()
-        for _ in range(n // per):
-            b.step(None, nstep=per)
-        periods = time.perf_counter() - t0
-        (b, n), = _engine_batches(scenarios, ids, 1)
-        b.bind("qvel")[:, :6] = MOVING_QVEL
-        t0 = time.perf_counter()
-        for _ in range(n // per):
-            b.step(None, nstep=per)
-        moving = time.perf_counter() - t0
-        low = float(np.min(b.bind("qpos")[:, 2]))
-        print(f"one call {one:.2f} s; period-sized calls {periods:.2f} s ({periods / one:.2f}x); "
-              f"period-sized, moving {moving:.2f} s ({moving / one:.2f}x; lowest body at {low:.2f} m)")
+    print(f"{len(scenarios)} flights x {steps} steps ({per} per control period), one thread, "
+          "MuJoCo's profiler off (as the flights step)")
+    with profiler_off():
+        for _ in range(args.rounds):
+            _round(scenarios, ids, per)
+
+
+def _round(scenarios, ids, per: int) -> None:
+    """One round of the three ways, printed."""
+    (b, n), = _engine_batches(scenarios, ids, 1)
+    t0 = time.perf_counter()
+    b.step(nstep=n)
+    one = time.perf_counter() - t0
+    (b, n), = _engine_batches(scenarios, ids, 1)
+    t0 = time.perf_counter()
+    for _ in range(n // per):
+        b.step(None, nstep=per)
+    periods = time.perf_counter() - t0
+    (b, n), = _engine_batches(scenarios, ids, 1)
+    b.bind("qvel")[:, :6] = MOVING_QVEL
+    t0 = time.perf_counter()
+    for _ in range(n // per):
+        b.step(None, nstep=per)
+    moving = time.perf_counter() - t0
+    low = float(np.min(b.bind("qpos")[:, 2]))
+    print(f"one call {one:.2f} s; period-sized calls {periods:.2f} s ({periods / one:.2f}x); "
+          f"period-sized, moving {moving:.2f} s ({moving / one:.2f}x; lowest body at {low:.2f} m)")
 
 
 if __name__ == "__main__":

@@ -128,7 +128,8 @@ def test_a_refused_path_carries_its_reason_and_is_not_flown_elsewhere(monkeypatc
     assert row["paths"] == [] and row["refused"] == {"compiled": "realism (wind) is not compiled yet"}
     assert flown == []  # not flown on the Python path instead
     assert report["table"] == [{"scenario": "gusty", "path": "compiled", "ms_per_sim_s": None, "floor_ms_per_sim_s": None,
-                                "ratio": None, "ratio_flying": None, "ratio_cpu": None, "updates_per_s": None,
+                                "ratio": None, "ratio_flying": None, "ratio_stock": None, "ratio_cpu": None,
+                                "updates_per_s": None,
                                 "refused": "realism (wind) is not compiled yet", "note": None}]
     assert "gusty" in bench.format_bench(report).splitlines()[-1]
     assert bench.format_bench(report).splitlines()[-1].endswith("refused: realism (wind) is not compiled yet")

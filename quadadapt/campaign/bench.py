@@ -10,7 +10,9 @@ moves numerator and denominator together. Per round and scenario:
     costs such as compiled kernels loaded from numba's cache);
 (b) the engine floor: ``mj_step`` on the run folder's own ``model.xml`` (the flight's compiled
     true vehicle at its end, written once per scenario with :func:`write_run_folder`), for the
-    same physics steps, constant hover controls, one C call.
+    same physics steps, constant hover controls, one C call; with MuJoCo's profiler off, as the
+    flights step (:mod:`quadadapt.plant.engine`), and once more with it on as the bindings ship
+    it (the *stock* floor: what plain Python stepping of the same model costs).
 
 A path a flight cannot take is *refused*, with the reason the flight gives
 (``compiled.Unavailable``) in plain words: it is neither skipped silently nor flown on another
@@ -29,11 +31,12 @@ of a sweep as batches on each path and end to end as ``quadadapt sweep`` does (C
 Layout of the JSON report (``--json``): ``results`` (one entry per scenario, its ``paths`` flown
 and ``refused`` {path: reason}), ``benchmark`` and ``sweep`` (when asked for), and ``table``: the
 printed table as rows {``scenario``, ``path``, ``ms_per_sim_s``, ``floor_ms_per_sim_s``,
-``ratio``, ``ratio_cpu``, ``updates_per_s``, ``refused``, ``note``} (numbers None on a refused row).
+``ratio``, ``ratio_flying``, ``ratio_stock``, ``ratio_cpu``, ``updates_per_s``, ``refused``, ``note``} (numbers None on a refused row).
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -50,6 +53,7 @@ import numpy as np
 
 from quadadapt.config import Scenario
 from quadadapt.config.build import build_vehicle
+from quadadapt.plant.engine import profiler_off
 from quadadapt.results.outputs import write_text_atomic
 from quadadapt.results.run_folder import MODEL, write_run_folder
 from quadadapt.results.scores import finite_or_none
@@ -165,15 +169,17 @@ def floor_model(result: Any, folder: Path) -> tuple[mujoco.MjModel, float]:
     return mujoco.MjModel.from_xml_path(str(folder / MODEL)), wall
 
 
-def engine_floor(model: mujoco.MjModel, physics_steps: int) -> tuple[float, float]:
+def engine_floor(model: mujoco.MjModel, physics_steps: int, stock: bool = False) -> tuple[float, float]:
     """(wall s, CPU s) of ``physics_steps`` of ``mj_step`` on ``model`` from its ``hover``
-    keyframe (hover thrust held), one C call."""
+    keyframe (hover thrust held), one C call; with MuJoCo's profiler off as the flights step
+    (plant/engine.py), or ``stock``: as the bindings leave it (on), as plain Python stepping gets it."""
     data = mujoco.MjData(model)
     try:
         mujoco.mj_resetDataKeyframe(model, data, model.key("hover").id)
     except KeyError:  # a model without the keyframe: at rest, zero controls (same step cost)
         pass
-    wall, cpu, _ = _timed(lambda: mujoco.mj_step(model, data, nstep=physics_steps))
+    with contextlib.nullcontext() if stock else profiler_off():
+        wall, cpu, _ = _timed(lambda: mujoco.mj_step(model, data, nstep=physics_steps))
     return wall, cpu
 
 
@@ -181,8 +187,8 @@ def engine_floor_flying(model: mujoco.MjModel, result: Any) -> float:
     """Wall s of the flight's physics steps on ``model``, stepped from the flight's own states:
     at each log row its position, attitude, velocities, rotor states and commands are set (not
     timed), then the steps up to the next row run in one ``mj_step`` call (timed). MuJoCo steps a
-    body at rest faster than a flying one (measured: 7.7 against 8.8 µs a step on the Table 1
-    model, no contacts either way), so :func:`engine_floor` from the hover keyframe is the cheaper
+    body at rest faster than a flying one (measured: 5.2 against 5.8 µs a step on the Table 1
+    model, profiler and collisions off), so :func:`engine_floor` from the hover keyframe is the cheaper
     floor; this one is the engine's cost on the states the flight flew."""
     log, sc, v = result.log, result.scenario, result.vehicle
     need = ("pos_m", "quat_wxyz", "vel_m_s", "nu_rad_s", "rotor_thrust_n")
@@ -194,19 +200,20 @@ def engine_floor_flying(model: mujoco.MjModel, result: Any) -> float:
     acts = None if v.rotor_act_adr is None else np.asarray(v.rotor_act_adr)
     per_row = sc.steps_per_control * sc.controls_per_log
     left, wall = result.physics_steps, 0.0
-    for k in range(len(log["t_s"])):
-        if left <= 0:
-            break
-        data.qpos[q0:q0 + 3], data.qpos[q0 + 3:q0 + 7] = log["pos_m"][k], log["quat_wxyz"][k]
-        data.qvel[v0:v0 + 3], data.qvel[v0 + 3:v0 + 6] = log["vel_m_s"][k], log["nu_rad_s"][k]
-        if acts is not None:
-            data.act[acts] = log["rotor_thrust_n"][k]
-        data.ctrl[rotors] = cmd[k]
-        n = min(per_row, left)
-        w0 = time.perf_counter()
-        mujoco.mj_step(model, data, nstep=n)
-        wall += time.perf_counter() - w0
-        left -= n
+    with profiler_off():  # as the flights step (plant/engine.py)
+        for k in range(len(log["t_s"])):
+            if left <= 0:
+                break
+            data.qpos[q0:q0 + 3], data.qpos[q0 + 3:q0 + 7] = log["pos_m"][k], log["quat_wxyz"][k]
+            data.qvel[v0:v0 + 3], data.qvel[v0 + 3:v0 + 6] = log["vel_m_s"][k], log["nu_rad_s"][k]
+            if acts is not None:
+                data.act[acts] = log["rotor_thrust_n"][k]
+            data.ctrl[rotors] = cmd[k]
+            n = min(per_row, left)
+            w0 = time.perf_counter()
+            mujoco.mj_step(model, data, nstep=n)
+            wall += time.perf_counter() - w0
+            left -= n
     return wall
 
 
@@ -233,11 +240,13 @@ def bench_scenario(scenario: Scenario, duration_s: float | None = DEFAULT_DURATI
     requested = list(dict.fromkeys(paths))
     refused = {p: why for p in requested if (why := refusal(scenario, p)) is not None}
     flown = [p for p in requested if p not in refused]
-    samples: dict[str, dict[str, list[float]]] = {p: {"wall": [], "cpu": [], "wall_s": [], "cpu_s": [], "wall_flying": []}
+    samples: dict[str, dict[str, list[float]]] = {p: {"wall": [], "cpu": [], "wall_s": [], "cpu_s": [], "wall_flying": [],
+                                                      "wall_stock": []}
                                                   for p in flown}
     floor_wall: list[float] = []
     floor_flying: list[float] = []
     floor_cpu: list[float] = []
+    floor_stock: list[float] = []
     result = None
     model = None
     write_s = None
@@ -257,12 +266,14 @@ def bench_scenario(scenario: Scenario, duration_s: float | None = DEFAULT_DURATI
             fw, fc = engine_floor(model, result.physics_steps)
             fw = max(fw, 1e-9)  # a flight that stopped at its first step: a finite ratio all the same
             ff = max(engine_floor_flying(model, result), 1e-9)
+            floor_stock.append(engine_floor(model, result.physics_steps, stock=True)[0])
             floor_wall.append(fw)
             floor_cpu.append(fc)
             floor_flying.append(ff)
             for p, (wall, cpu) in round_times.items():
                 samples[p]["wall"].append(wall / fw)
                 samples[p]["wall_flying"].append(wall / ff)
+                samples[p]["wall_stock"].append(wall / max(floor_stock[-1], 1e-9))
                 samples[p]["cpu"].append(cpu / max(fc, 1e-9))
                 samples[p]["wall_s"].append(wall)
                 samples[p]["cpu_s"].append(cpu)
@@ -282,6 +293,8 @@ def bench_scenario(scenario: Scenario, duration_s: float | None = DEFAULT_DURATI
         "floor_ms_per_sim_s": 1e3 * statistics.median(floor_wall) / sim_s,
         "engine_floor_flying_wall_s": _spread(floor_flying),
         "floor_flying_ms_per_sim_s": 1e3 * statistics.median(floor_flying) / sim_s,
+        "engine_floor_stock_wall_s": _spread(floor_stock),
+        "floor_stock_ms_per_sim_s": 1e3 * statistics.median(floor_stock) / sim_s,
         "write_run_folder_s": write_s,
     })
     for p in flown:
@@ -289,7 +302,7 @@ def bench_scenario(scenario: Scenario, duration_s: float | None = DEFAULT_DURATI
         wall = statistics.median(s["wall_s"])
         row[p] = {
             "ratio_wall": _spread(s["wall"]), "ratio_cpu": _spread(s["cpu"]),
-            "ratio_wall_flying": _spread(s["wall_flying"]),
+            "ratio_wall_flying": _spread(s["wall_flying"]), "ratio_wall_stock": _spread(s["wall_stock"]),
             "wall_s": _spread(s["wall_s"]), "cpu_s": _spread(s["cpu_s"]),
             "ms_per_sim_s": 1e3 * wall / sim_s,
             "updates_per_s": result.control_updates / wall,
@@ -317,7 +330,8 @@ def _engine_alone(scenarios: list[Scenario], groups: list[list[int]], threads: i
     """(wall s, CPU s) of the engine alone stepping every group (construction not timed)."""
     wall = cpu = 0.0
     for batch, steps in _engine_batches(scenarios, groups, threads):
-        w, c, _ = _timed(lambda: batch.step(nstep=steps), time.process_time)
+        with profiler_off():  # as the campaign's flights step
+            w, c, _ = _timed(lambda: batch.step(nstep=steps), time.process_time)
         wall, cpu = wall + w, cpu + c
     return wall, cpu
 
@@ -462,13 +476,14 @@ def _table(report: dict[str, Any]) -> list[dict[str, Any]]:
         for p in report["paths"]:
             if p in r["refused"] or p not in r:
                 rows.append({"scenario": r["scenario"], "path": p, "ms_per_sim_s": None, "floor_ms_per_sim_s": None,
-                             "ratio": None, "ratio_flying": None, "ratio_cpu": None, "updates_per_s": None,
-                             "refused": r["refused"].get(p, "not measured"), "note": None})
+                             "ratio": None, "ratio_flying": None, "ratio_stock": None, "ratio_cpu": None,
+                             "updates_per_s": None, "refused": r["refused"].get(p, "not measured"), "note": None})
                 continue
             x = r[p]
             rows.append({"scenario": r["scenario"], "path": p, "ms_per_sim_s": x["ms_per_sim_s"],
                          "floor_ms_per_sim_s": r["floor_ms_per_sim_s"], "ratio": x["ratio_wall"],
-                         "ratio_flying": x.get("ratio_wall_flying"), "ratio_cpu": x["ratio_cpu"],
+                         "ratio_flying": x.get("ratio_wall_flying"), "ratio_stock": x.get("ratio_wall_stock"),
+                         "ratio_cpu": x["ratio_cpu"],
                          "updates_per_s": x["updates_per_s"], "refused": None, "note": None})
     campaigns = []
     if "benchmark" in report:
@@ -484,14 +499,15 @@ def _table(report: dict[str, Any]) -> list[dict[str, Any]]:
     for label, p, x, why, note in campaigns:
         if x is None or why is not None:
             rows.append({"scenario": label, "path": p, "ms_per_sim_s": None, "floor_ms_per_sim_s": None, "ratio": None,
-                         "ratio_flying": None, "ratio_cpu": None, "updates_per_s": None, "refused": why, "note": None})
+                         "ratio_flying": None, "ratio_stock": None, "ratio_cpu": None, "updates_per_s": None,
+                         "refused": why, "note": None})
             continue
         share = f"{100 * x['fraction_of_engine']['median']:.0f} % of the engine"
         if x.get("fraction_stepping"):
             share += f" (at rest); {100 * x['fraction_stepping']['median']:.0f} % of the wall in mujoco.batch.step"
         rows.append({"scenario": label, "path": p, "ms_per_sim_s": x["ms_per_sim_s"],
                      "floor_ms_per_sim_s": x["floor_ms_per_sim_s"], "ratio": x["ratio_wall"], "ratio_flying": None,
-                     "ratio_cpu": x["ratio_cpu"], "updates_per_s": x["updates_per_s"], "refused": None,
+                     "ratio_stock": None, "ratio_cpu": x["ratio_cpu"], "updates_per_s": x["updates_per_s"], "refused": None,
                      "note": f"{share}; {note}" if note else share})
     return rows
 
@@ -542,20 +558,23 @@ def format_bench(report: dict[str, Any]) -> str:
                  f"hover at rest, constant controls; campaigns: mujoco.batch), median [min-max] of "
                  f"{report.get('rounds', '?')} interleaved round(s), wall and CPU time; vs flying: wall ratio to the "
                  "same steps stepped from the flight's own logged states (a moving body costs the engine more than one "
-                 "at rest); ms/sim-s: wall ms per simulated second (floor: the engine's)")
+                 "at rest); floors and flights step with MuJoCo's profiler off; vs stock: wall ratio to the at-rest floor "
+                 "with the profiler on, as the bindings ship it (plain Python stepping); ms/sim-s: wall ms per simulated "
+                 "second (floor: the engine's)")
     rows = report.get("table") or _table(report)
     w = max([10] + [len(r["scenario"]) + 2 for r in rows])
     lines.append(f"{'scenario':<{w}}{'path':<10}{'ms/sim-s':>10}{'floor':>9}{'wall ratio':>22}{'vs flying':>11}"
-                 f"{'CPU ratio':>22}{'updates/s':>11}  note")
+                 f"{'vs stock':>10}{'CPU ratio':>22}{'updates/s':>11}  note")
     for r in rows:
         if r["refused"] is not None:
-            lines.append(f"{r['scenario']:<{w}}{r['path']:<10}{'-':>10}{'-':>9}{'-':>22}{'-':>11}{'-':>22}{'-':>11}  "
+            lines.append(f"{r['scenario']:<{w}}{r['path']:<10}{'-':>10}{'-':>9}{'-':>22}{'-':>11}{'-':>10}{'-':>22}{'-':>11}  "
                          f"refused: {r['refused']}")
             continue
         tail = f"  {r['note']}" if r["note"] else ""
         lines.append(f"{r['scenario']:<{w}}{r['path']:<10}{_num(r['ms_per_sim_s'], '.1f'):>10}"
                      f"{_num(r['floor_ms_per_sim_s'], '.1f'):>9}{_r(r['ratio']):>22}"
-                     f"{_num((r.get('ratio_flying') or {}).get('median'), '.2f'):>11}{_r(r['ratio_cpu']):>22}"
+                     f"{_num((r.get('ratio_flying') or {}).get('median'), '.2f'):>11}"
+                     f"{_num((r.get('ratio_stock') or {}).get('median'), '.2f'):>10}{_r(r['ratio_cpu']):>22}"
                      f"{_num(r['updates_per_s'], ',.0f'):>11}{tail}".rstrip())
     return "\n".join(lines)
 

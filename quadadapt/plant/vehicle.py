@@ -478,6 +478,10 @@ def build_model(
     spec.option.timestep = timestep_s
     spec.option.integrator = INTEGRATORS[integrator]
     spec.option.gravity = [0.0, 0.0, -nominal.gravity_m_s2]
+    # No geom of the vehicle collides (contype = conaffinity = 0: it flies, and a crash is a
+    # divergence, not a contact), so the collision pass would run its broad phase for nothing:
+    # 0.4-1.3 µs of an 8-10 µs RK4 step, more in flight than at rest. Off, the physics is the same.
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
 
     body = spec.body(BODY)
     body.pos = list(start_pos_m)

@@ -28,6 +28,7 @@ from quadadapt.config.log_layout import SUMMARY_COLUMNS
 from quadadapt.config import build
 from quadadapt.control.xp import ARRAY
 from quadadapt.errors import ScenarioError
+from quadadapt.plant.engine import profiler_off
 from quadadapt.plant.vehicle import BODY, GroundTruth, Vehicle
 from quadadapt.config import Scenario
 from quadadapt.sim import compiled
@@ -165,10 +166,10 @@ class BatchFlight:
         self.path = compiled.choose(self.path_requested, compiled_single.unsupported(self))
         if self.path == "compiled":
             start = time.perf_counter()
-            with watch_sigint():
+            with watch_sigint(), profiler_off():
                 out = compiled_many.fly_batch(self, progress)
             return self._results(out["reasons"], out["at"], out["updates"], time.perf_counter() - start)
-        with watch_sigint():  # a KeyboardInterrupt an estimator raises itself is its failure
+        with watch_sigint(), profiler_off():  # a KeyboardInterrupt an estimator raises itself is its failure
             return self._run_python(progress)
 
     def _run_python(self, progress: Callable[[int], None] | None) -> list[FlightResult]:

@@ -26,6 +26,7 @@ from quadadapt.config import build
 from quadadapt.control.xp import FLOAT
 from quadadapt.errors import Interrupted  # noqa: F401  (public here: raised by signal handlers)
 from quadadapt.estimators.base import as_rows
+from quadadapt.plant.engine import profiler_off
 from quadadapt.plant.vehicle import Vehicle
 from quadadapt.config import Scenario
 from quadadapt.sim import compiled
@@ -295,7 +296,7 @@ class Flight:
         reason, at, interrupted = None, None, None
         # A KeyboardInterrupt an estimator raises itself is its failure; an estimator's overflow
         # is reported by its guard (failed or diverged, with the time), not as a numpy warning.
-        with watch_sigint(), np.errstate(all="ignore"):
+        with watch_sigint(), np.errstate(all="ignore"), profiler_off():
             try:
                 if self.path == "compiled":  # same numbers as the loop below (tested to 1e-12)
                     reason, at = compiled_single.fly_single(self, progress)

@@ -13,13 +13,12 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import functools
-import os
-from pathlib import Path
 from typing import Iterator
 
 import mujoco
 
 from quadadapt.jit import ENABLED
+from quadadapt.plant.engine import library
 
 if ENABLED:
     from llvmlite import ir
@@ -63,13 +62,7 @@ def _ctypes_step(fn_addr: int):
 @functools.lru_cache(maxsize=1)
 def mj_step_address() -> int:
     """The address of ``mj_step`` in the MuJoCo library the bindings loaded."""
-    folder = Path(mujoco.__file__).parent
-    names = sorted(p.name for p in folder.glob("libmujoco.so*")) or sorted(p.name for p in folder.glob("libmujoco*.dylib"))
-    if not names:
-        raise OSError(f"no libmujoco shared library next to {mujoco.__file__}")
-    # The bindings loaded this file already: dlopen returns the same handle, the same code.
-    lib = ctypes.CDLL(os.fspath(folder / names[-1]))
-    return int(ctypes.cast(lib.mj_step, ctypes.c_void_p).value)
+    return int(ctypes.cast(library().mj_step, ctypes.c_void_p).value)
 
 
 @contextlib.contextmanager
