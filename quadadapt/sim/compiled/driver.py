@@ -106,11 +106,13 @@ def estimator_answer(kind, state, params, out):
 
 # ---------------------------------------------------------------------------- one period
 @kernel
-def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_state, law_params, step, sens_args,
-           truth, meas, wind_args, wind, delay_buf, delay_head, kinds, est_states, est_params, answers, sig, active,
-           failed_at, failed_values, values, true_values, lyap_params, scratch, stats, fault, gate_state, gate_params):
+def period(k, record, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_state, law_params, step,
+           sens_args, truth, meas, wind_args, wind, delay_buf, delay_head, kinds, est_states, est_params, answers, sig,
+           active, failed_at, failed_values, values, true_values, lyap_params, scratch, stats, fault, gate_state,
+           gate_params):
     """Update ``k`` at times ``t`` (N,) for the flights ``active``: stages 1-5 of the module
-    docstring. A flight whose control-role estimate is not finite (BAD_ESTIMATE), or whose rotor
+    docstring; ``record``: whether this update's log row is taken (the value row's sources of
+    stage 5 and the Lyapunov function are filled only then; the running sums always). A flight whose control-role estimate is not finite (BAD_ESTIMATE), or whose rotor
     command is not finite (BAD_COMMAND), ends at this update: ``active[i]`` is cleared and
     ``fault[i]`` says why, before anything of it reaches the rotors, the estimators or the log.
     Returns OK, or the first kind of fault this update met. ``values`` receives each flight's
@@ -244,6 +246,23 @@ def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_sta
     for i in range(n):
         if not active[i]:
             continue
+        top = 0.0
+        for r in range(4):
+            now = act[i, idx[I_ACT + r]] if has_act != 0 else ctrl[i, idx[I_ROTOR + r]]
+            if r == 0 or now > top:  # Python's max(): the first, replaced only by a larger one
+                top = now
+        ex = ref[i, 0] - truth[i, T_POS]
+        ey = ref[i, 1] - truth[i, T_POS + 1]
+        ez = ref[i, 2] - truth[i, T_POS + 2]
+        e0, e1, e2 = step[i, STEP_E], step[i, STEP_E + 1], step[i, STEP_E + 2]
+        stats[i, S_POS2] += ex * ex + ey * ey + ez * ez
+        stats[i, S_RATE2] += e0 * e0 + e1 * e1 + e2 * e2
+        stats[i, S_SAT] += step[i, STEP_SATURATED]
+        if top > stats[i, S_MAXT]:
+            stats[i, S_MAXT] = top
+        stats[i, S_UPDATES] += 1.0
+        if not record:
+            continue
         for a in range(3):
             values[i, V_POS + a] = truth[i, T_POS + a]
             values[i, V_VEL + a] = truth[i, T_VEL + a]
@@ -273,26 +292,12 @@ def period(k, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref, law_sta
                 values[i, V_GYRO_BIAS + a] = sens_args[ARG_G_BIAS][i, a]
         values[i, V_U] = step[i, STEP_U]
         values[i, V_SAT] = step[i, STEP_SATURATED]
-        top = 0.0
         for r in range(4):
-            thrust = step[i, STEP_THRUST + r]
-            values[i, V_THRUST + r] = thrust
-            now = act[i, idx[I_ACT + r]] if has_act != 0 else ctrl[i, idx[I_ROTOR + r]]
-            values[i, V_ROTOR + r] = now
-            if r == 0 or now > top:  # Python's max(): the first, replaced only by a larger one
-                top = now
-        for r in range(4):
+            values[i, V_THRUST + r] = step[i, STEP_THRUST + r]
+            values[i, V_ROTOR + r] = act[i, idx[I_ACT + r]] if has_act != 0 else ctrl[i, idx[I_ROTOR + r]]
             values[i, V_WRENCH + r] = step[i, STEP_WRENCH + r]
-        ex = ref[i, 0] - truth[i, T_POS]
-        ey = ref[i, 1] - truth[i, T_POS + 1]
-        ez = ref[i, 2] - truth[i, T_POS + 2]
-        e0, e1, e2 = step[i, STEP_E], step[i, STEP_E + 1], step[i, STEP_E + 2]
-        stats[i, S_POS2] += ex * ex + ey * ey + ez * ez
-        stats[i, S_RATE2] += e0 * e0 + e1 * e1 + e2 * e2
-        stats[i, S_SAT] += step[i, STEP_SATURATED]
-        if top > stats[i, S_MAXT]:
-            stats[i, S_MAXT] = top
-        stats[i, S_UPDATES] += 1.0
+    if not record:
+        return faulted
     for j in range(1, kinds.shape[0]):  # the shadows' estimates (NaN once failed)
         an = unowned(answers[j])
         for i in range(n):
@@ -340,6 +345,9 @@ def suspects_batch(qpos, qvel, warn, idx, lim, ref_pos, active, out):
     """:func:`suspect` for every active flight of a batch (row i of qpos, qvel, warn (the
     warning numbers), ref_pos (N, 3)) into ``out`` (N,) bool; returns how many are suspect. The
     batch's pre-check, in place of numpy's temporaries each period (sim/monitor.py judges them)."""
+    # Borrowed views (jit.unowned): each flight's row views below then count no references.
+    qpos, qvel, warn, idx, lim, ref_pos = unowned(qpos), unowned(qvel), unowned(warn), unowned(idx), unowned(lim), unowned(ref_pos)
+    active, out = unowned(active), unowned(out)
     count = 0
     for i in range(qpos.shape[0]):
         flag = active[i] and suspect(qpos[i], qvel[i], warn[i], idx, lim, ref_pos[i])
@@ -384,13 +392,14 @@ def fly_periods(k0, nper, nstep, h, times, refs, fa, maddr, daddr, qpos, qvel, a
             return p, CLOCK
         t[0] = tk
         k = k0 + p
-        status = period(k, t, q2, v2, a2, c2, x3, s2, idx, lim, refs[p:p + 1], law_state, law_params, step,
+        record = k % decimation == 0
+        status = period(k, record, t, q2, v2, a2, c2, x3, s2, idx, lim, refs[p:p + 1], law_state, law_params, step,
                         sens_args, truth, meas, wind_args, wind, delay_buf, delay_head, kinds, est_states, est_params,
                         answers, sig, active, failed_at, failed_values, values, true_values, lyap_params, scratch, stats,
                         fault, gate_state, gate_params)
         if status != OK:
             return p, status
-        if k % decimation == 0:
+        if record:
             row = log_rows[0]
             for c in range(width):
                 log[row, c] = values[0, col_src[c]]

@@ -85,13 +85,14 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
             ref_row[:] = flight_refs[:, j]
             tvec[:] = clock
             plan.fault[:] = 0
-            status = D.period(k, tvec, qpos, qvel, act, ctrl, xfrc, sensordata, plan.idx, plan.lim, ref_row, *args)
+            record = k % decimation == 0
+            status = D.period(k, record, tvec, qpos, qvel, act, ctrl, xfrc, sensordata, plan.idx, plan.lim, ref_row, *args)
             if status != D.OK:
                 for i in np.flatnonzero(plan.fault):
                     bf.faults[i] = _fault(bf, plan, int(i), t)
                     reasons[i], at[i] = bf.faults[i].reason, t
                 ids = np.flatnonzero(active)  # a fault ends its flight
-            if k % decimation == 0:
+            if record:
                 rec.log_row(plan.values[:, plan.col_src], active)
             if len(ids) == 0:
                 break
