@@ -38,6 +38,7 @@ import yaml
 
 from quadadapt.config.sweepfile import DISTRIBUTIONS, RANDOM_KEYS, SWEEP_KEYS, is_sweep_file, load_sweep  # noqa: F401
 from quadadapt.errors import ScenarioError
+from quadadapt.plant.engine import profiler_off
 from quadadapt.results.outputs import building_folder, mark_folder
 from quadadapt.config import Scenario, dump_scenario, parse_scenario, to_plain
 
@@ -116,14 +117,15 @@ def engine_batch_rate(flight: dict, nsim: int, nstep: int, threads: int = 1, ste
     batch.bind("ctrl")[:, vehicle.rotor_ids] = vehicle.nominal.hover_thrust_per_rotor_n
     batch.bind("qpos")[:, 2] = 1.0
     batch.bind("qpos")[:, 3] = 1.0
-    start = time.perf_counter()
-    if steps_per_call is None:
-        batch.step(nstep=nstep)
-    else:
-        for _ in range(max(1, nstep // steps_per_call)):
-            batch.step(nstep=steps_per_call)
-        nstep = max(1, nstep // steps_per_call) * steps_per_call
-    return nsim * nstep / (time.perf_counter() - start)
+    with profiler_off():  # as the flights step (plant/engine.py)
+        start = time.perf_counter()
+        if steps_per_call is None:
+            batch.step(nstep=nstep)
+        else:
+            for _ in range(max(1, nstep // steps_per_call)):
+                batch.step(nstep=steps_per_call)
+            nstep = max(1, nstep // steps_per_call) * steps_per_call
+        return nsim * nstep / (time.perf_counter() - start)
 
 
 def _flat(prefix: str, value: Any) -> dict[str, Any]:
