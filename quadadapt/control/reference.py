@@ -7,10 +7,13 @@ same wherever and however often it is taken.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from quadadapt.jit import kernel
 
 
 @dataclass(frozen=True)
@@ -36,14 +39,9 @@ class YawProfile:
     rate_rad_s: float = 0.0
 
     def __call__(self, t: float) -> tuple[float, float]:
-        if self.type == "constant":
-            return self.value_rad, 0.0
-        if self.type == "sine":
-            w = 2.0 * math.pi / self.period_s
-            return self.value_rad + self.amplitude_rad * math.sin(w * t), self.amplitude_rad * w * math.cos(w * t)
-        if self.type == "rate":
-            return self.value_rad + self.rate_rad_s * t, self.rate_rad_s
-        raise ValueError(f"trajectory.yaw.type: unknown {self.type!r}")
+        """(ψd, ψ̇d) at ``t`` s: the reference kernel's yaw columns (:func:`reference_rows`)."""
+        ref = Trajectory(yaw=self)(t)
+        return ref.yaw_rad, ref.yaw_rate_rad_s
 
 
 @dataclass(frozen=True)
@@ -71,87 +69,96 @@ class Trajectory:
     yaw: YawProfile = YawProfile()
 
     def __call__(self, t: float) -> Reference:
-        c = np.asarray(self.center_m, dtype=float)
-        zero = np.zeros(3)
-        if self.type == "hover":
-            pos, vel, acc = c, zero, zero
-        elif self.type == "step":
-            pos, vel, acc = (c + np.asarray(self.step_m) if t >= self.step_time_s else c), zero, zero
-        elif self.type in ("circle", "helix"):
-            w = 2.0 * math.pi / self.period_s
-            r = self.radius_m
-            cw, sw = math.cos(w * t), math.sin(w * t)
-            climb = self.climb_rate_m_s if self.type == "helix" else 0.0
-            pos = c + np.array([r * cw, r * sw, climb * t])
-            vel = np.array([-r * w * sw, r * w * cw, climb])
-            acc = np.array([-r * w * w * cw, -r * w * w * sw, 0.0])
-        elif self.type in ("lissajous", "figure8"):
-            amp = np.asarray(self.amplitude_m, dtype=float)
-            if self.type == "figure8":
-                w = 2.0 * math.pi / self.period_s * np.array([1.0, 2.0, 1.0])
-                arg = w * t
-            else:
-                w = 2.0 * math.pi * np.asarray(self.frequency_hz, dtype=float)
-                arg = w * t + np.asarray(self.phase_rad, dtype=float)
-            pos = c + amp * np.sin(arg)
-            vel = amp * w * np.cos(arg)
-            acc = -amp * w * w * np.sin(arg)
-        else:
-            raise ValueError(f"trajectory.type: unknown {self.type!r}")
-        yaw, yaw_rate = self.yaw(t)
-        return Reference(pos, vel, acc, yaw, yaw_rate)
+        row = self.sample_rows(np.array([float(t)]), yaw_rate=True)[0]
+        return Reference(row[1:4], row[4:7], row[7:10], float(row[10]), float(row[11]))
 
-    def sample_rows(self, times_s: np.ndarray) -> np.ndarray:
-        """Rows ``(t, pos (3), vel (3), acc (3), yaw)`` for many times at once (the compiled path
-        samples a block of control periods ahead). The same operations as :meth:`__call__`, element
-        by element (math where it uses math, numpy where it uses numpy), so every row equals the
-        sample ``self(t)`` bit for bit (tested)."""
-        t = np.asarray(times_s, dtype=float)
-        n = len(t)
-        out = np.zeros((n, 11))
-        out[:, 0] = t
-        c = np.asarray(self.center_m, dtype=float)
-        if self.type == "hover":
-            out[:, 1:4] = c
-        elif self.type == "step":
-            out[:, 1:4] = c
-            after = t >= self.step_time_s
-            out[after, 1:4] = c + np.asarray(self.step_m)
-        elif self.type in ("circle", "helix"):
-            w = 2.0 * math.pi / self.period_s
-            r = self.radius_m
-            climb = self.climb_rate_m_s if self.type == "helix" else 0.0
-            cw = np.array([math.cos(w * x) for x in t.tolist()])
-            sw = np.array([math.sin(w * x) for x in t.tolist()])
-            out[:, 1] = c[0] + r * cw
-            out[:, 2] = c[1] + r * sw
-            out[:, 3] = c[2] + climb * t
-            out[:, 4] = -r * w * sw
-            out[:, 5] = r * w * cw
-            out[:, 6] = climb
-            out[:, 7] = -r * w * w * cw
-            out[:, 8] = -r * w * w * sw
-        elif self.type in ("lissajous", "figure8"):
-            amp = np.asarray(self.amplitude_m, dtype=float)
-            if self.type == "figure8":
-                w = 2.0 * math.pi / self.period_s * np.array([1.0, 2.0, 1.0])
-                arg = w * t[:, None]
-            else:
-                w = 2.0 * math.pi * np.asarray(self.frequency_hz, dtype=float)
-                arg = w * t[:, None] + np.asarray(self.phase_rad, dtype=float)
-            out[:, 1:4] = c + amp * np.sin(arg)
-            out[:, 4:7] = amp * w * np.cos(arg)
-            out[:, 7:10] = -amp * w * w * np.sin(arg)
+    def sample_rows(self, times_s: np.ndarray, yaw_rate: bool = False) -> np.ndarray:
+        """Rows ``(t, pos (3), vel (3), acc (3), yaw)`` for many times at once (both control paths
+        sample a block of control periods ahead), and the yaw rate as a twelfth column with
+        ``yaw_rate``: :func:`reference_rows` on this trajectory's parameters, the one source of
+        every sample (a single one, :meth:`__call__`, included)."""
+        t = np.ascontiguousarray(times_s, dtype=float)
+        out = np.empty((len(t), 12))
+        reference_rows(_parameters(self), t, out)
+        return out if yaw_rate else out[:, :11]
+
+
+# The trajectory's parameters as one row for the kernel (_parameters); the type codes.
+TYPES = ("hover", "step", "circle", "helix", "lissajous", "figure8")
+YAW_TYPES = ("constant", "sine", "rate")
+(P_TYPE, P_YAW_TYPE, P_CENTER, P_STEP, P_STEP_T, P_RADIUS, P_PERIOD, P_CLIMB, P_AMP, P_FREQ, P_PHASE, P_YAW_VALUE,
+ P_YAW_AMP, P_YAW_PERIOD, P_YAW_RATE, P_WIDTH) = (0, 1, 2, 5, 8, 9, 10, 11, 12, 15, 18, 21, 22, 23, 24, 25)
+T_HOVER, T_STEP, T_CIRCLE, T_HELIX, T_LISSAJOUS, T_FIGURE8 = range(6)
+Y_CONSTANT, Y_SINE, Y_RATE = range(3)
+
+
+@functools.lru_cache(maxsize=256)
+def _parameters(traj: Trajectory) -> np.ndarray:
+    if traj.type not in TYPES:
+        raise ValueError(f"trajectory.type: unknown {traj.type!r}")
+    if traj.yaw.type not in YAW_TYPES:
+        raise ValueError(f"trajectory.yaw.type: unknown {traj.yaw.type!r}")
+    p = np.zeros(P_WIDTH)
+    p[P_TYPE], p[P_YAW_TYPE] = TYPES.index(traj.type), YAW_TYPES.index(traj.yaw.type)
+    p[P_CENTER:P_CENTER + 3], p[P_STEP:P_STEP + 3], p[P_STEP_T] = traj.center_m, traj.step_m, traj.step_time_s
+    p[P_RADIUS], p[P_PERIOD], p[P_CLIMB] = traj.radius_m, traj.period_s, traj.climb_rate_m_s
+    p[P_AMP:P_AMP + 3], p[P_FREQ:P_FREQ + 3], p[P_PHASE:P_PHASE + 3] = traj.amplitude_m, traj.frequency_hz, traj.phase_rad
+    y = traj.yaw
+    p[P_YAW_VALUE], p[P_YAW_AMP], p[P_YAW_PERIOD], p[P_YAW_RATE] = y.value_rad, y.amplitude_rad, y.period_s, y.rate_rad_s
+    p.setflags(write=False)
+    return p
+
+
+@kernel
+def reference_rows(p, times, out):
+    """The reference at each of ``times`` (s) into ``out`` (n, 12): t, pos (3, m), vel (3, m/s),
+    acc (3, m/s², world frame), ψd (rad), ψ̇d (rad/s), for the trajectory whose parameters are
+    ``p`` (:func:`_parameters`; the formulas of :class:`Trajectory` and :class:`YawProfile`)."""
+    kind, yaw_kind = int(p[P_TYPE]), int(p[P_YAW_TYPE])
+    for i in range(times.shape[0]):
+        t = times[i]
+        out[i, 0] = t
+        for a in range(3):
+            out[i, 1 + a] = p[P_CENTER + a]
+            out[i, 4 + a] = 0.0
+            out[i, 7 + a] = 0.0
+        if kind == T_STEP:
+            if t >= p[P_STEP_T]:
+                for a in range(3):
+                    out[i, 1 + a] = p[P_CENTER + a] + p[P_STEP + a]
+        elif kind == T_CIRCLE or kind == T_HELIX:
+            w = 2.0 * math.pi / p[P_PERIOD]
+            r = p[P_RADIUS]
+            climb = p[P_CLIMB] if kind == T_HELIX else 0.0
+            cw, sw = math.cos(w * t), math.sin(w * t)
+            out[i, 1] = p[P_CENTER] + r * cw
+            out[i, 2] = p[P_CENTER + 1] + r * sw
+            out[i, 3] = p[P_CENTER + 2] + climb * t
+            out[i, 4] = -r * w * sw
+            out[i, 5] = r * w * cw
+            out[i, 6] = climb
+            out[i, 7] = -r * w * w * cw
+            out[i, 8] = -r * w * w * sw
+        elif kind == T_LISSAJOUS or kind == T_FIGURE8:
+            for a in range(3):
+                amp = p[P_AMP + a]
+                if kind == T_FIGURE8:
+                    w = 2.0 * math.pi / p[P_PERIOD] * (2.0 if a == 1 else 1.0)
+                    arg = w * t
+                else:
+                    w = 2.0 * math.pi * p[P_FREQ + a]
+                    arg = w * t + p[P_PHASE + a]
+                s, c = math.sin(arg), math.cos(arg)
+                out[i, 1 + a] = p[P_CENTER + a] + amp * s
+                out[i, 4 + a] = amp * w * c
+                out[i, 7 + a] = -amp * w * w * s
+        if yaw_kind == Y_SINE:
+            w = 2.0 * math.pi / p[P_YAW_PERIOD]
+            out[i, 10] = p[P_YAW_VALUE] + p[P_YAW_AMP] * math.sin(w * t)
+            out[i, 11] = p[P_YAW_AMP] * w * math.cos(w * t)
+        elif yaw_kind == Y_RATE:
+            out[i, 10] = p[P_YAW_VALUE] + p[P_YAW_RATE] * t
+            out[i, 11] = p[P_YAW_RATE]
         else:
-            raise ValueError(f"trajectory.type: unknown {self.type!r}")
-        yaw = self.yaw
-        if yaw.type == "constant":
-            out[:, 10] = yaw.value_rad
-        elif yaw.type == "rate":
-            out[:, 10] = yaw.value_rad + yaw.rate_rad_s * t
-        elif yaw.type == "sine":  # math.sin per element, as YawProfile does
-            w, sin, v, a = 2.0 * math.pi / yaw.period_s, math.sin, yaw.value_rad, yaw.amplitude_rad
-            out[:, 10] = [v + a * sin(w * x) for x in t.tolist()]
-        else:
-            out[:, 10] = [yaw(x)[0] for x in t.tolist()]
-        return out
+            out[i, 10] = p[P_YAW_VALUE]
+            out[i, 11] = 0.0

@@ -112,8 +112,9 @@ def period(k, record, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref,
            gate_params):
     """Update ``k`` at times ``t`` (N,) for the flights ``active``: stages 1-5 of the module
     docstring; ``record``: whether this update's log row is taken (the value row's sources of
-    stage 5 and the Lyapunov function are filled only then; the running sums always). A flight whose control-role estimate is not finite (BAD_ESTIMATE), or whose rotor
-    command is not finite (BAD_COMMAND), ends at this update: ``active[i]`` is cleared and
+    stage 5 and the Lyapunov function are filled only then, the running sums always). A flight
+    whose control-role estimate is not finite (BAD_ESTIMATE), or whose rotor command is not
+    finite (BAD_COMMAND), ends at this update: ``active[i]`` is cleared and
     ``fault[i]`` says why, before anything of it reaches the rotors, the estimators or the log.
     Returns OK, or the first kind of fault this update met. ``values`` receives each flight's
     value row (the log row's sources)."""
