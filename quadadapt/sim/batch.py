@@ -161,7 +161,8 @@ class BatchFlight:
         return Reference(take("pos_m"), take("vel_m_s"), take("acc_m_s2"), take("yaw_rad"), take("yaw_rate_rad_s"))
 
     def run(self, progress: Callable[[int], None] | None = None) -> list[FlightResult]:
-        """Fly all flights; ``progress(k)`` is called every 100 control periods."""
+        """Fly all flights; ``progress(k)`` is called every 100 control periods. MuJoCo's
+        profiler is off while they step (:func:`quadadapt.plant.engine.profiler_off`)."""
         # --- compiled fast path hook (quadadapt.sim.compiled): same numbers, tested to 1e-12.
         self.path = compiled.choose(self.path_requested, compiled_single.unsupported(self))
         if self.path == "compiled":

@@ -290,7 +290,9 @@ class Flight:
 
     def run(self, progress: Callable[[float], None] | None = None) -> FlightResult:
         """Fly the scenario to its duration, until it diverges, or until interrupted (SIGINT, or
-        :class:`Interrupted` raised by a signal handler): the flight keeps what it has."""
+        :class:`Interrupted` raised by a signal handler): the flight keeps what it has. MuJoCo's
+        process-wide profiler is off while it steps, and as it was afterwards
+        (:func:`quadadapt.plant.engine.profiler_off`)."""
         self.path = self.choose_path()
         start = time.perf_counter()
         reason, at, interrupted = None, None, None
