@@ -137,7 +137,6 @@ def test_the_vehicle_has_no_collision_pass_and_the_same_physics():
     flight = Flight(sc, path="compiled")
     model = flight.model
     assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
-    assert not np.any(model.geom_contype) or not np.any(model.geom_conaffinity[model.geom_contype != 0])
     assert all(model.geom_contype[g] == 0 and model.geom_conaffinity[g] == 0
                for g in range(model.ngeom) if model.geom_bodyid[g] != 0)
     off = flight.run()
