@@ -103,3 +103,11 @@ def test_unknown_types_are_refused_by_name():
         Trajectory(type="zigzag")(0.0)
     with pytest.raises(ValueError, match="trajectory.yaw.type: unknown 'spin'"):
         Trajectory(yaw=YawProfile(type="spin"))(0.0)
+
+
+def test_vector_fields_may_be_lists_or_arrays():
+    """The Python API takes a trajectory's vectors as tuples, lists or arrays, the same samples."""
+    kw = {"type": "lissajous", "frequency_hz": (0.2, 0.4, 0.3), "phase_rad": (0.1, 0.0, 1.0)}
+    ref = Trajectory(amplitude_m=(1.0, 0.6, 0.2), **kw).sample_rows(np.linspace(0.0, 3.0, 7))
+    for amp in ([1.0, 0.6, 0.2], np.array([1.0, 0.6, 0.2])):
+        np.testing.assert_array_equal(Trajectory(amplitude_m=amp, **kw).sample_rows(np.linspace(0.0, 3.0, 7)), ref)

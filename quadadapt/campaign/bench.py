@@ -468,6 +468,13 @@ def _bar(items: list) -> Any:
     return tqdm(items, desc="bench", unit="scenario", leave=False, file=sys.stderr, disable=not sys.stderr.isatty())
 
 
+def _refused_row(scenario: str, path: str, why: str | None) -> dict[str, Any]:
+    """A table row with no numbers: the path refused (``why``) or not measured."""
+    return {"scenario": scenario, "path": path, "ms_per_sim_s": None, "floor_ms_per_sim_s": None, "ratio": None,
+            "ratio_flying": None, "ratio_stock": None, "ratio_cpu": None, "updates_per_s": None, "refused": why,
+            "note": None}
+
+
 def _table(report: dict[str, Any]) -> list[dict[str, Any]]:
     """The printed table as rows: every scenario on every requested path (refused ones with
     their reason), then the campaigns."""
@@ -475,9 +482,7 @@ def _table(report: dict[str, Any]) -> list[dict[str, Any]]:
     for r in report["results"]:
         for p in report["paths"]:
             if p in r["refused"] or p not in r:
-                rows.append({"scenario": r["scenario"], "path": p, "ms_per_sim_s": None, "floor_ms_per_sim_s": None,
-                             "ratio": None, "ratio_flying": None, "ratio_stock": None, "ratio_cpu": None,
-                             "updates_per_s": None, "refused": r["refused"].get(p, "not measured"), "note": None})
+                rows.append(_refused_row(r["scenario"], p, r["refused"].get(p, "not measured")))
                 continue
             x = r[p]
             rows.append({"scenario": r["scenario"], "path": p, "ms_per_sim_s": x["ms_per_sim_s"],
@@ -498,9 +503,7 @@ def _table(report: dict[str, Any]) -> list[dict[str, Any]]:
             campaigns.append((label, p, s.get(p), s["refused"].get(p, "not measured" if p not in s else None), note))
     for label, p, x, why, note in campaigns:
         if x is None or why is not None:
-            rows.append({"scenario": label, "path": p, "ms_per_sim_s": None, "floor_ms_per_sim_s": None, "ratio": None,
-                         "ratio_flying": None, "ratio_stock": None, "ratio_cpu": None, "updates_per_s": None,
-                         "refused": why, "note": None})
+            rows.append(_refused_row(label, p, why))
             continue
         share = f"{100 * x['fraction_of_engine']['median']:.0f} % of the engine"
         if x.get("fraction_stepping"):

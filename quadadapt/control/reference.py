@@ -79,8 +79,14 @@ class Trajectory:
         every sample (a single one, :meth:`__call__`, included)."""
         t = np.ascontiguousarray(times_s, dtype=float)
         out = np.empty((len(t), 12))
-        reference_rows(_parameters(self), t, out)
+        reference_rows(self._parameters, t, out)
         return out if yaw_rate else out[:, :11]
+
+    @functools.cached_property
+    def _parameters(self) -> np.ndarray:
+        # Once per trajectory, on the instance (cached_property writes its __dict__, which a frozen
+        # dataclass allows): no hashing of the fields, which may be lists or arrays.
+        return _parameters(self)
 
 
 # The trajectory's parameters as one row for the kernel (_parameters); the type codes.
@@ -92,7 +98,6 @@ T_HOVER, T_STEP, T_CIRCLE, T_HELIX, T_LISSAJOUS, T_FIGURE8 = range(6)
 Y_CONSTANT, Y_SINE, Y_RATE = range(3)
 
 
-@functools.lru_cache(maxsize=256)
 def _parameters(traj: Trajectory) -> np.ndarray:
     if traj.type not in TYPES:
         raise ValueError(f"trajectory.type: unknown {traj.type!r}")

@@ -250,6 +250,8 @@ def period(k, record, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref,
         top = 0.0
         for r in range(4):
             now = act[i, idx[I_ACT + r]] if has_act != 0 else ctrl[i, idx[I_ROTOR + r]]
+            if record:
+                values[i, V_ROTOR + r] = now
             if r == 0 or now > top:  # Python's max(): the first, replaced only by a larger one
                 top = now
         ex = ref[i, 0] - truth[i, T_POS]
@@ -295,7 +297,6 @@ def period(k, record, t, qpos, qvel, act, ctrl, xfrc, sensordata, idx, lim, ref,
         values[i, V_SAT] = step[i, STEP_SATURATED]
         for r in range(4):
             values[i, V_THRUST + r] = step[i, STEP_THRUST + r]
-            values[i, V_ROTOR + r] = act[i, idx[I_ACT + r]] if has_act != 0 else ctrl[i, idx[I_ROTOR + r]]
             values[i, V_WRENCH + r] = step[i, STEP_WRENCH + r]
     if not record:
         return faulted
