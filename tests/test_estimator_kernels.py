@@ -331,6 +331,60 @@ def test_the_concurrent_stack_information_never_falls_once_full():
     assert est.stack_min_eig() == 0.0 and est.n_replacements == 0 and np.array_equal(est.theta_rows, theta)
 
 
+def _brute_force_swap(row: np.ndarray, p: int, size: int, phi: np.ndarray) -> int:
+    """The recording rule written plainly (numpy's eigvalsh on every trial): the slot a full stack
+    swaps the candidate into, or -1 when no swap raises λ_min."""
+    def info(slots):
+        return sum(row[concurrent_mod.C_STACK + s * concurrent_mod.SLOT:][:3 * PMAX].reshape(3, PMAX)[:, :p].T
+                   @ row[concurrent_mod.C_STACK + s * concurrent_mod.SLOT:][:3 * PMAX].reshape(3, PMAX)[:, :p]
+                   for s in slots)
+    full = info(range(size))
+    cand = phi[:, :p].T @ phi[:, :p]
+    lam_now = np.linalg.eigvalsh(full)[0]
+    lams = []
+    for s in range(size):
+        lams.append(np.linalg.eigvalsh(full - info([s]) + cand)[0])
+    best = int(np.argmax(lams))
+    return best if lams[best] > lam_now else -1
+
+
+@pytest.mark.parametrize("p_extra", [dict(), dict(bias=True), dict(products=True, bias=True)],
+                         ids=["inertia", "bias", "products+bias"])
+def test_the_pruned_recording_chooses_the_slot_every_trial_would(p_extra):
+    """Oracle for the recording's pruning (the Rayleigh bound at the weakest direction skips the
+    trials that cannot win): on random full stacks and candidates, of several scales and
+    conditionings, the slot chosen (or none) is the one the plain rule finds by decomposing every
+    trial, and the stack is unchanged when no swap is made."""
+    rng = np.random.default_rng(11)
+    est = ConcurrentLearningEstimator(stack_size=6, record_interval_s=DT, floor_nm=1e-12, **p_extra)
+    p = est.layout.n
+    swaps = keeps = 0
+    for trial in range(300):
+        row = _reset_one(est).copy()
+        scale = 10.0 ** rng.uniform(-4, 1)
+        weak = rng.uniform(1e-3, 1.0, p)  # per-column excitation: some directions weakly excited
+        for s in range(6):
+            phi = np.zeros((3, PMAX))
+            phi[:, :p] = rng.normal(0, scale, (3, p)) * weak
+            concurrent_mod.concurrent_record(row, est.params[0], phi, phi[:, :p] @ np.ones(p))
+        assert row[concurrent_mod.C_FILLED] == 6
+        phi = np.zeros((3, PMAX))
+        phi[:, :p] = rng.normal(0, scale, (3, p)) * (1.0, weak, 0.1 * weak)[trial % 3]
+        want = _brute_force_swap(row, p, 6, phi)
+        before = row.copy()
+        concurrent_mod.concurrent_record(row, est.params[0], phi, phi[:, :p] @ np.ones(p))
+        changed = [s for s in range(6) if not np.array_equal(
+            row[concurrent_mod.C_STACK + s * concurrent_mod.SLOT:concurrent_mod.C_STACK + (s + 1) * concurrent_mod.SLOT],
+            before[concurrent_mod.C_STACK + s * concurrent_mod.SLOT:concurrent_mod.C_STACK + (s + 1) * concurrent_mod.SLOT])]
+        if want < 0:
+            keeps += 1
+            assert changed == [] and row[concurrent_mod.C_REPLACED] == before[concurrent_mod.C_REPLACED]
+        else:
+            swaps += 1
+            assert changed == [want] and row[concurrent_mod.C_REPLACED] == before[concurrent_mod.C_REPLACED] + 1
+    assert swaps > 30 and keeps > 30  # both branches exercised
+
+
 def test_composite_tracking_part_alone_is_the_papers_law_with_its_own_w1():
     """With the prediction-error rates 0 and no projection, one composite update is the paper's
     law (26) on Ŵ1 and Ŵ2, with s formed from the composite's own Ŵ1 (closed form)."""

@@ -44,7 +44,7 @@ import numpy as np
 from quadadapt.jit import kernel, stack_zeros
 
 from .base import KIND_CONCURRENT
-from .regression import N_PRIMITIVES, PMAX, RP_NPAR, eigvalsh_rows
+from .regression import N_PRIMITIVES, PMAX, RP_NPAR, eigh_rows, eigvalsh_rows
 from .stage import Q_END, Q_REG, Z_END, Z_SCALE, Z_THETA, ZooKernelEstimator, zoo_answer, zoo_point, zoo_reset_row
 
 C_FILLED, C_SINCE, C_REPLACED = Z_END, Z_END + 1, Z_END + 2
@@ -106,6 +106,53 @@ def _stack_info(row: np.ndarray, p: int, out: np.ndarray) -> None:
                 out[j, k] += _slot_entry(row, s, j, k)
 
 
+# The recording's pruning bound is trusted only beyond this relative roundoff (of the matrices'
+# scale): a trial within it of the best is decomposed as before.
+BOUND_MARGIN = 1e-9
+
+
+@kernel
+def _finite_block(m: np.ndarray, p: int) -> bool:
+    for j in range(p):
+        for k in range(p):
+            if not math.isfinite(m[j, k]):
+                return False
+    return True
+
+
+@kernel
+def _trace_block(m: np.ndarray, p: int) -> float:
+    acc = 0.0
+    for j in range(p):
+        acc += abs(m[j, j])
+    return acc
+
+
+@kernel
+def _quad(m: np.ndarray, v: np.ndarray, p: int) -> float:
+    """vᵀ·m·v over the leading p×p block."""
+    acc = 0.0
+    for j in range(p):
+        row = 0.0
+        for k in range(p):
+            row += m[j, k] * v[k]
+        acc += v[j] * row
+    return acc
+
+
+@kernel
+def _slot_quad(row: np.ndarray, s: int, v: np.ndarray, p: int) -> float:
+    """vᵀ·Φ̃_sᵀΦ̃_s·v = Σ_a (Φ̃_s,a·v)² of stack slot s."""
+    base = C_STACK + s * SLOT
+    acc = 0.0
+    for a in range(3):
+        d = 0.0
+        for j in range(p):
+            d += row[base + a * PMAX + j] * v[j]
+        acc += d * d
+    return acc
+
+
 @kernel
 def _store(row: np.ndarray, s: int, phi_s: np.ndarray, y: np.ndarray) -> None:
     base = C_STACK + s * SLOT
@@ -142,10 +189,25 @@ def concurrent_record(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np
             for a in range(3):
                 acc += phi_s[a, j] * phi_s[a, k]
             cand[j, k] = acc
+    if lam_now != lam_now or not _finite_block(cand, p):
+        return  # every trial would be non-finite, the first of them NaN: nothing is stored
+    # A swap can only win if an upper bound of its λ_min beats the best so far: the Rayleigh
+    # quotient at the current weakest direction v, vᵀ(info − slot + cand)v ≥ λ_min(trial) for
+    # any unit v. Trials whose bound is below max(λ_min now, the best trial so far) by more than
+    # roundoff cannot change the choice (the scan keeps its order and its strict >), so they are
+    # not decomposed: the same slot is chosen, at a fraction of the eigen-solves (most candidates
+    # add less information in the weak direction than the slot they would replace).
+    v = eigh_rows(info)[1][0, :, 0]
+    info_v = _quad(info[0], v, p)
+    cand_v = _quad(cand, v, p)
+    margin = BOUND_MARGIN * (abs(lam_now) + _trace_block(info[0], p) + _trace_block(cand, p))
     slot = stack_zeros((PMAX, PMAX))
     trial = np.empty((1, p, p))
     best, best_lam = -1, -math.inf
     for s in range(size):
+        upper = info_v - _slot_quad(row, s, v, p) + cand_v
+        if upper + margin < (best_lam if best_lam > lam_now else lam_now):
+            continue
         _slot_info(row, s, p, slot)
         for j in range(p):
             for k in range(p):

@@ -457,11 +457,25 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
     back = stack_zeros(3)
     shifted_inc = stack_zeros(3)
     # Second pass (eigenvalue bound, resetting): which flights, their decompositions.
-    decomposed = np.zeros(n, dtype=np.bool_)
-    eig_lam = np.empty((n, PMAX))  # read only where decomposed
-    eig_q = np.empty((n, PMAX, PMAX))
+    # The second pass's arrays exist only when a flight bounds or resets P by its eigenvalues;
+    # otherwise a change test's reset runs at the end of its flight's own update (the order is
+    # the same: nothing else touches that flight after it), and the update allocates nothing
+    # (four heap arrays a call were a third of a window-form update's cost).
+    need_eig = False
+    for i in range(n):
+        if active[i] and not (math.isnan(params[i, PR_EIG_MAX]) and math.isnan(params[i, PR_RESET_MIN])):
+            need_eig = True
+    if need_eig:
+        decomposed = np.zeros(n)  # 1.0: flight i was decomposed
+        eig_lam = np.empty((n, PMAX))  # read only where decomposed
+        eig_q = np.empty((n, PMAX, PMAX))
+        alarm = np.zeros(n)
+    else:
+        decomposed = stack_zeros(1)  # never indexed
+        eig_lam = stack_zeros((1, PMAX))
+        eig_q = stack_zeros((1, PMAX, PMAX))
+        alarm = stack_zeros(1)
     any_above = False
-    alarm = np.zeros(n, dtype=np.bool_)
     for i in range(n):
         if not active[i]:
             continue
@@ -586,8 +600,7 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
                 st[R_COST + a] += eps[a] * eps[a] / den[a]  # RLS's exact cost recursion
         for a in range(3):
             st[R_ROWS + a] += 1.0
-        if cusum:
-            alarm[i] = _cusum_step(st, params[i], phi_s, eps, den)
+        alarm_now = cusum and _cusum_step(st, params[i], phi_s, eps, den)
         if not iv:
             for j in range(p):  # keep P symmetric against roundoff
                 for k in range(j + 1, p):
@@ -615,15 +628,22 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
             # A non-finite P (a flight whose estimate is lost, reported by its guard) gives NaN,
             # not LinAlgError: the other flights of a batch go on.
             w, q = eigh_rows(sym)
-            decomposed[i] = True
+            decomposed[i] = 1.0
             for j in range(p):
                 eig_lam[i, j] = w[0, j]
                 if w[0, j] > emax:
                     any_above = True
                 for k in range(p):
                     eig_q[i, j, k] = q[0, j, k]
+        if alarm_now:
+            if need_eig:
+                alarm[i] = 1.0
+            else:
+                _change_reset(st, params[i], iv)
+    if not need_eig:
+        return
     for i in range(n):
-        if not decomposed[i]:
+        if decomposed[i] == 0.0:
             continue
         st = state[i]
         p = int(params[i, PR_REG + RP_NPAR])
@@ -645,7 +665,7 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
                     st[R_P + j * PMAX + k] = 1.0 if j == k else 0.0
             st[R_RESETS] += 1.0
     for i in range(n):
-        if alarm[i]:
+        if alarm[i] != 0.0:
             _change_reset(state[i], params[i], iv)
 
 
