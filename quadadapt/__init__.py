@@ -11,8 +11,9 @@ The public Python API, in the order a flight uses it::
     BatchFlight([scenario] * 4).run()          # many flights at once on mujoco.batch
 
 The vehicle alone: ``build_model(perturbation=Perturbation(...), rotors=RotorParams(...))``.
-Importing ``quadadapt`` loads only MuJoCo and numpy; the configuration (pydantic, YAML), the
-simulator and the results are imported when one of their names is first used.
+Importing ``quadadapt`` loads nothing heavy: the vehicle and mixer (MuJoCo, numpy), the
+configuration (pydantic, YAML), the simulator and the results are imported when one of their
+names is first used.
 """
 
 from __future__ import annotations
@@ -22,10 +23,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from quadadapt.errors import ParameterError, QuadadaptError, ScenarioError
-from quadadapt.control.mixer import Mixer, MixResult, allocation_matrix, rotor_layout
-from quadadapt.plant.vehicle import GroundTruth, Perturbation, RotorParams, Vehicle, VehicleParams, build_model
 
 if TYPE_CHECKING:
+    from quadadapt.control.mixer import Mixer, MixResult, allocation_matrix, rotor_layout
+    from quadadapt.plant.vehicle import GroundTruth, Perturbation, RotorParams, Vehicle, VehicleParams, build_model
     from quadadapt.config import Scenario
     from quadadapt.estimators.base import Estimator
     from quadadapt.results.run_folder import run_scenario
@@ -34,8 +35,20 @@ if TYPE_CHECKING:
     from quadadapt.sim.flight import Flight, FlightResult, fly
 
 # Name → module of the names imported on first use (PEP 562), so that ``import quadadapt``
-# stays cheap (no pydantic, YAML, Rerun or simulator until one of these is used).
+# stays cheap (no MuJoCo, numba, pydantic, YAML, Rerun or simulator until one of these is used)
+# and the command line's ``from quadadapt.cli import main`` imports nothing heavy before main()
+# runs: a Ctrl-C during the heavy imports is then main's one line, not a traceback.
 _LAZY = {
+    "Mixer": "quadadapt.control.mixer",
+    "MixResult": "quadadapt.control.mixer",
+    "allocation_matrix": "quadadapt.control.mixer",
+    "rotor_layout": "quadadapt.control.mixer",
+    "GroundTruth": "quadadapt.plant.vehicle",
+    "Perturbation": "quadadapt.plant.vehicle",
+    "RotorParams": "quadadapt.plant.vehicle",
+    "Vehicle": "quadadapt.plant.vehicle",
+    "VehicleParams": "quadadapt.plant.vehicle",
+    "build_model": "quadadapt.plant.vehicle",
     "Scenario": "quadadapt.config",
     "Estimator": "quadadapt.estimators.base",
     "Flight": "quadadapt.sim.flight",

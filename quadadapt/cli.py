@@ -98,6 +98,14 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"error: {message}\n")
 
 
+def _where(out: Path) -> str:
+    """Where an interrupted folder went: ``out``, or beside an earlier folder there, kept."""
+    from quadadapt.results.outputs import committed_path
+
+    went = committed_path(out)
+    return str(out) if went == out else f"{went} (the earlier one in {out} is kept)"
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from quadadapt.assets import find_scenario
     from quadadapt.results.run_folder import RECORDING, run_scenario
@@ -126,7 +134,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     summary = _fly_with_progress(run_scenario, scenario, out, scenario.name)
     if summary.get("interrupted"):
         print(f"interrupted ({summary['interrupted']}) at t = {summary['sim_time_s']:.3f} s of "
-              f"{scenario.simulation.duration_s:g} s; partial run written to {out} (status: interrupted)", file=sys.stderr)
+              f"{scenario.simulation.duration_s:g} s; partial run written to {_where(out)} (status: interrupted)", file=sys.stderr)
         return EXIT_SIGTERM if summary["interrupted"] == "SIGTERM" else EXIT_SIGINT
     recording = str(out / RECORDING) if "recording" in summary["files"] else None
     print(format_table(summary, recording))
@@ -340,7 +348,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         print(f"note: {note}; the scores are in {out / 'scoreboard.json'}, .md and .csv", file=sys.stderr)
     if board.get("status") == "interrupted":
         print(f"interrupted ({board['run']['interrupted']}) after {board['flights_done']} of {board['flights']} flights; "
-              f"what was flown is written to {out} (scoreboard.json: status interrupted, no scores)", file=sys.stderr)
+              f"what was flown is written to {_where(out)} (scoreboard.json: status interrupted, no scores)", file=sys.stderr)
         return EXIT_SIGTERM if board["run"]["interrupted"] == "SIGTERM" else EXIT_SIGINT
     print((out / "scoreboard.md").read_text())
     r = board["run"]
@@ -374,7 +382,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         discard_folder(tmp)  # nothing left once the folder is in place; a failed start leaves no temporary
     if info.get("interrupted"):
         print(f"interrupted ({info['interrupted']}) after {info.get('flights_done', info['flights'])} of {info['flights']} "
-              f"flights; what was flown is written to {out} (sweep.json: status interrupted)", file=sys.stderr)
+              f"flights; what was flown is written to {_where(out)} (sweep.json: status interrupted)", file=sys.stderr)
         return EXIT_SIGTERM if info["interrupted"] == "SIGTERM" else EXIT_SIGINT
     print(f"{info['flights']} flights in {info['wall_time_s']:.1f} s wall")
     print(_table(["status", "flights"], [[k, str(v)] for k, v in info["statuses"].items()]))
@@ -603,9 +611,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _on_sigterm(signum, frame) -> None:
-    from quadadapt.sim.flight import Interrupted
+    from quadadapt.errors import Interrupted
+    from quadadapt.estimators.guard import note_signal
 
-    raise Interrupted("SIGTERM", EXIT_SIGTERM)
+    exc = Interrupted("SIGTERM", EXIT_SIGTERM)
+    note_signal(exc)  # raised again by the flight's loop if it is lost here
+    raise exc
 
 
 def _quiet_stdout() -> None:
@@ -635,6 +646,9 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # output piped into a reader that stopped early (e.g. head)
         _quiet_stdout()
         return EXIT_BROKEN_PIPE
+    except KeyboardInterrupt:  # a Ctrl-C while the command starts (its imports), before _main's own
+        print("interrupted (SIGINT)", file=sys.stderr)
+        return EXIT_SIGINT
 
 
 def _main(argv: list[str] | None) -> int:

@@ -73,9 +73,13 @@ def test_a_run_folder_and_an_empty_folder_are_replaced(tmp_path, capsys):
     code, _ = _fly(tmp_path, str(target), capsys)
     assert code == 0 and (target / "summary.json").is_file()
     assert folder_kind(target) == "run"
-    (target / "summary.json").write_text("{}")  # a stale run: replaced whole by the next one
-    code, _ = _fly(tmp_path, str(target), capsys)
-    assert code == 0 and (target / "summary.json").read_text() != "{}"
+    first = (target / "summary.json").read_text()
+    code, _ = _fly(tmp_path, str(target), capsys)  # a run quadadapt wrote, untouched: replaced whole
+    assert code == 0 and folder_kind(target) == "run"
+    (target / "summary.json").write_text("{}")  # a file of ours the user edited is the user's now
+    code, err = _fly(tmp_path, str(target), capsys)
+    assert code == 2 and "'summary.json' is not a file it wrote, or was changed since" in err
+    assert (target / "summary.json").read_text() == "{}" and first
 
 
 def test_a_run_folder_written_before_the_marker_is_recognised(tmp_path, capsys):
@@ -201,3 +205,60 @@ def test_a_users_picture_in_a_runs_figures_folder_stops_a_rerun(tmp_path, capsys
     (target / "figures" / "photo.png").write_bytes(b"mine")
     code, err = _fly(tmp_path, str(target), capsys)
     assert code == 2 and (target / "figures" / "photo.png").read_bytes() == b"mine"
+
+
+def test_a_users_file_named_like_ours_stops_a_rerun(tmp_path, capsys):
+    """Names are not ownership: the marker lists every file quadadapt wrote (size and time), so a
+    user's figure named like ours, a hidden note that looks like a temporary, or an edited export
+    keeps the folder (and the files) as they were; an export quadadapt wrote itself does not."""
+    target = tmp_path / "run"
+    (tmp_path / "s.yaml").write_text(SHORT.replace("duration_s: 0.01", "duration_s: 0.05"))
+    assert _fly(tmp_path, str(target), capsys)[0] == 0
+    assert main(["export", str(target)]) == 0  # flight.csv, recorded in the run's manifest
+    capsys.readouterr()
+    assert _fly(tmp_path, str(target), capsys)[0] == 0  # ours alone: replaced
+    for name, content in (("figures/fig_my_annotated.png", b"mine"), (".notes.partial-draft", b"notes"),
+                          ("flight.csv", b"my edited table")):
+        path = target / name
+        path.parent.mkdir(exist_ok=True)
+        before = _tree(target)
+        path.write_bytes(content)
+        code, err = _fly(tmp_path, str(target), capsys)
+        assert code == 2 and "did not write" in err and "\n" not in err.strip(), name
+        assert path.read_bytes() == content and set(_tree(target)) == set(before) | {name}
+        path.unlink()
+
+
+def test_an_interrupted_rerun_goes_beside_the_earlier_run(tmp_path):
+    """A rerun stopped by Ctrl-C keeps both: the earlier complete run where it was, the partial
+    one beside it as NAME.interrupted-PID (said in the one line); into a new folder it goes
+    where asked."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(SHORT)
+    target = tmp_path / "run"
+    assert main(["run", str(scenario), "--out", str(target)]) == 0
+    before = _tree(target)
+    long = tmp_path / "long.yaml"
+    long.write_text(SHORT.replace("duration_s: 0.01", "duration_s: 600"))
+    for out in (target, tmp_path / "fresh"):
+        proc = subprocess.Popen([sys.executable, "-m", "quadadapt", "run", str(long), "--out", str(out)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for line in proc.stdout:  # flying: the flight has started
+            if line.startswith("flying"):
+                break
+        time.sleep(1.5)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 130, err
+        beside = sorted(tmp_path.glob(f"{out.name}.interrupted-*"))
+        if out == target:
+            assert _tree(target) == before  # the earlier run, byte for byte
+            assert len(beside) == 1 and folder_kind(beside[0]) == "run" and str(beside[0]) in err
+            assert '"status": "interrupted"' in (beside[0] / "summary.json").read_text()
+        else:
+            assert beside == [] and '"status": "interrupted"' in (out / "summary.json").read_text()

@@ -108,6 +108,32 @@ def test_a_signal_ends_a_flight_cleanly_and_marks_it_interrupted(tmp_path, sig, 
     assert summary["expectations_passed"] is False
 
 
+@pytest.mark.parametrize("kind", ["compiled", "python", "batch"])
+@pytest.mark.parametrize("lost", ["SIGINT", "SIGTERM"])
+def test_a_signal_python_dropped_still_stops_the_flight(kind, lost):
+    """A handler's exception raised inside a __del__ or a ctypes callback (numba loading its
+    cache) is dropped by Python ("Exception ignored ..."): measured, 2 of 60 early Ctrl-Cs, and
+    the flight ran to its end with exit 0. The handlers note the signal first; a flight's loop
+    that is still running after one raises it again (here: noted, never raised)."""
+    from quadadapt.config import parse_scenario
+    from quadadapt.errors import Interrupted
+    from quadadapt.estimators import guard
+    from quadadapt.sim.batch import BatchFlight
+    from quadadapt.sim.flight import Flight
+
+    sc = parse_scenario({"name": "lost", "simulation": {"duration_s": 5}, "logging": {"rerun": False}})
+    flight = BatchFlight([sc, sc]) if kind == "batch" else Flight(sc, path=kind)
+    guard.note_signal(KeyboardInterrupt() if lost == "SIGINT" else Interrupted("SIGTERM", 143))
+    if kind == "batch":  # a batch passes the signal on to its campaign, which keeps the flights flown
+        with pytest.raises(KeyboardInterrupt if lost == "SIGINT" else Interrupted):
+            flight.run()
+    else:
+        result = flight.run()
+        assert result.interrupted == lost and result.sim_time_s < 5
+    later = Flight(sc)  # a flight made after the signal does not inherit it
+    assert later.run().interrupted is None
+
+
 def test_out_that_is_a_file_is_refused_before_flying(tmp_path):
     target = tmp_path / "taken"
     target.write_text("not a folder")

@@ -71,7 +71,7 @@ from quadadapt.config.loading import read_yaml
 from quadadapt.config.schema import MAX_ESTIMATORS, MODELS, _Record, parse_scenario, to_plain
 from quadadapt.config.sweepfile import MAX_FLIGHTS
 from quadadapt.errors import ScenarioError
-from quadadapt.results.outputs import building_folder
+from quadadapt.results.outputs import building_folder, keep_earlier
 from quadadapt.results import scores
 from quadadapt.results.report import best_closed_loop, loop_cell
 
@@ -1309,6 +1309,7 @@ def _run_into(suite: Suite, out: Path, client, progress: bool, make_figures: boo
     interrupted = timing.pop("interrupted")
     run = {**timing, "flights": len(suite.flights), "distributed": client is not None}
     if interrupted is not None:
+        keep_earlier(out)  # a stopped rerun goes beside an earlier benchmark folder, not over it
         _write_flights(suite, results, out)
         (out / "suite.yaml").write_text(yaml.safe_dump(suite.resolved, sort_keys=False))
         done = sum(r is not None for r in results)

@@ -39,7 +39,7 @@ import yaml
 from quadadapt.config.sweepfile import DISTRIBUTIONS, RANDOM_KEYS, SWEEP_KEYS, is_sweep_file, load_sweep  # noqa: F401
 from quadadapt.errors import ScenarioError
 from quadadapt.plant.engine import profiler_off
-from quadadapt.results.outputs import building_folder, mark_folder
+from quadadapt.results.outputs import building_folder, keep_earlier, mark_folder
 from quadadapt.config import Scenario, dump_scenario, parse_scenario, to_plain
 
 
@@ -286,6 +286,7 @@ def _fly_sweep(sweep: Sweep, out: Path, client, progress: bool, measure_engine: 
     if interrupted is not None:
         info["interrupted"] = interrupted
         info["flights_done"] = len(done)
+        keep_earlier(out)  # a stopped rerun goes beside an earlier sweep folder, not over it
     if measure_engine and engine_rates:
         # Each chunk's throughput against the engine alone measured right after it, in the same
         # process (interleaved, so load changes move both); the median over the chunks.
@@ -301,6 +302,7 @@ def _fly_sweep(sweep: Sweep, out: Path, client, progress: bool, measure_engine: 
             info["full_logs"].append(i)
             if summary.get("interrupted"):
                 info.update(status="interrupted", interrupted=summary["interrupted"])
+                keep_earlier(out)
                 break
     (out / "sweep.json").write_text(json.dumps(info, indent=2) + "\n")
     return info

@@ -1,13 +1,19 @@
 """Where quadadapt may write: one rule for every command that writes a folder or a file.
 
 Every folder quadadapt writes (a run folder, a sweep's or a benchmark's output folder, a run's
-``figures/``) carries a marker file, :data:`MARKER`, naming its kind. A command writes into or
-replaces an existing folder only when that folder
+``figures/``) carries a marker file, :data:`MARKER`, naming its kind and listing every file
+quadadapt wrote there with its size and modification time (the folder's manifest; a folder
+inside it with its own marker lists its own files). A command writes into or replaces an
+existing folder only when that folder
 
 - is empty, or
-- holds nothing but that kind's own entries (:data:`KNOWN_ENTRIES`, down into its
-  ``flights/`` and ``figures/``) and carries the marker of the same kind, or none (a folder
-  written before the marker existed),
+- carries the marker of the same kind and holds nothing but the files its manifest lists,
+  unchanged (same size and modification time), and the marked folders under it, each by the
+  same rule: a file a user added, whatever its name, or a file of ours the user edited, keeps
+  the folder from being replaced; or
+- was written before the manifest existed (a marker without one, or none) and holds nothing but
+  that kind's own entries by name (:data:`KNOWN_ENTRIES`, down into its ``flights/`` and
+  ``figures/``),
 
 and is neither the working folder nor one of its parents. Anything else (``.``, ``..``, a
 folder holding a user's file, a file) is refused with one line before any work starts, so no
@@ -67,11 +73,73 @@ def folder_kind(folder: str | Path) -> str | None:
     return kind if isinstance(kind, str) else None
 
 
+# Where a marked folder may hold another marked folder, and of which kind.
+_NESTED = {("run", "figures"): "figures", ("benchmark", "figures"): "figures"}
+_NESTED_IN_FLIGHTS = ("sweep", "benchmark")
+
+
+def _partial_leftover(entry: Path) -> bool:
+    """What an interrupted quadadapt write leaves: a hidden ``.NAME.partial-PID`` folder (a staged
+    folder) or file (an atomic write), exactly that pattern."""
+    name = entry.name
+    head, sep, pid = name.partition(".partial-")
+    pid = pid.split(".", 1)[0]
+    return name.startswith(".") and bool(sep) and len(head) > 1 and pid.isdigit()
+
+
+def _unrecorded(folder: Path, kind: str, files: dict, rel: str = "") -> str | None:
+    """The first entry under ``folder/rel`` that its manifest ``files`` does not account for
+    (relative path), or None: every file listed with the same stamp, every marked folder under
+    it of the kind expected there and its own by the same rule."""
+    for entry in sorted(_listing(folder / rel if rel else folder) or [], key=lambda e: e.name):
+        name = f"{rel}/{entry.name}" if rel else entry.name
+        if name == MARKER:
+            continue
+        if entry.is_symlink():
+            return name
+        if entry.is_dir():
+            if (entry / MARKER).exists():
+                expect = "run" if rel == "flights" and kind in _NESTED_IN_FLIGHTS else _NESTED.get((kind, name))
+                if expect is None or folder_kind(entry) != expect or not _only_own(entry, expect):
+                    return name
+                continue
+            if _partial_leftover(entry):
+                continue
+            inner = _unrecorded(folder, kind, files, name)
+            if inner is not None:
+                return inner
+            continue
+        if _partial_leftover(entry):
+            continue
+        stamp = files.get(name)
+        if not (isinstance(stamp, list) and stamp == _stamp(entry)):
+            return name
+    return None
+
+
 def _only_own(folder: Path, kind: str) -> bool:
-    """True when every entry of ``folder`` is one that quadadapt writes into a ``kind`` folder:
-    its known names, a ``flights/`` of run folders, a ``figures/`` of figure files (checked down
-    to the files), and nothing else. A marker alone is not enough: a user's file put into a
-    folder quadadapt wrote is still the user's."""
+    """True when every entry of ``folder`` is one that quadadapt wrote into a ``kind`` folder:
+    with a manifest (the marker's ``files``), the files it lists, unchanged, and marked folders
+    that are their own by the same rule; without one (a folder written before manifests), its
+    known names, a ``flights/`` of run folders, a ``figures/`` of figure files (checked down to
+    the files), and nothing else. A marker alone is not enough: a user's file put into a folder
+    quadadapt wrote is still the user's."""
+    return _foreign_entry(folder, kind) is None
+
+
+def _foreign_entry(folder: Path, kind: str) -> str | None:
+    """The first entry of ``folder`` that keeps it from being quadadapt's own ``kind`` folder
+    ("" where the folder itself cannot be read or is another kind), or None."""
+    data = _read_marker(folder)
+    if data is not None and data.get("kind") == kind and isinstance(data.get("files"), dict):
+        if _listing(folder) is None:
+            return ""
+        return _unrecorded(folder, kind, data["files"])
+    return None if _only_own_by_name(folder, kind) else ""
+
+
+def _only_own_by_name(folder: Path, kind: str) -> bool:
+    """The rule for a folder written before manifests: every entry one of the kind's names."""
     known = KNOWN_ENTRIES[kind]
     entries = _listing(folder)
     if entries is None or folder_kind(folder) not in (None, kind):
@@ -80,7 +148,7 @@ def _only_own(folder: Path, kind: str) -> bool:
         name = entry.name
         if entry.is_symlink():
             return False
-        if name == MARKER or name.startswith(".write-test") or (name.startswith(".") and ".partial-" in name):
+        if name == MARKER or _partial_leftover(entry):
             continue  # the marker, and what an interrupted quadadapt write left behind
         if kind == "figures":
             if not (entry.is_file() and (name in known or (name.startswith(_FIGURE_PREFIXES) and name.endswith(_FIGURE_SUFFIXES)))):
@@ -150,12 +218,14 @@ def check_folder_target(out: str | Path, kind: str, flag: str = "--out") -> Path
     if empty:
         return resolved
     found = folder_kind(path)
-    if found in (kind, None) and _only_own(path, kind):
+    foreign = _foreign_entry(path, kind) if found in (kind, None) else ""
+    if foreign is None:
         return resolved
     if found in KNOWN_ENTRIES and found != kind:
         what = f"a quadadapt {found} folder, not a {kind} folder"
     elif found == kind:
-        what = f"a quadadapt {kind} folder that also holds files quadadapt did not write"
+        which = f" ({foreign[:80]!r} is not a file it wrote, or was changed since)" if foreign else ""
+        what = f"a quadadapt {kind} folder that also holds files quadadapt did not write{which}"
     else:
         what = f"a folder that quadadapt did not write (it holds files that are not a {kind} folder's)"
     raise OutputError(f"{flag} {out}: is {what}; quadadapt replaces only its own {kind} folders; "
@@ -175,9 +245,68 @@ def _marker_text(kind: str) -> str:
     return json.dumps({"kind": kind, "writer": f"quadadapt {version}"}) + "\n"
 
 
+def _stamp(path: Path) -> list[int] | None:
+    """A file's (size, modification time in ns) as the manifest records it; None if unreadable."""
+    try:
+        st = path.lstat()
+    except OSError:
+        return None
+    return [st.st_size, st.st_mtime_ns]
+
+
+def _scan(folder: Path, rel: str = "") -> dict[str, list[int]]:
+    """Every file under ``folder`` with its stamp, by relative path, leaving out the marker and
+    the folders that carry a marker of their own (their manifests list their files)."""
+    files: dict[str, list[int]] = {}
+    for entry in _listing(folder / rel if rel else folder) or []:
+        name = f"{rel}/{entry.name}" if rel else entry.name
+        if name == MARKER or entry.is_symlink():
+            continue
+        if entry.is_dir():
+            if not (entry / MARKER).exists():
+                files.update(_scan(folder, name))
+            continue
+        stamp = _stamp(entry)
+        if stamp is not None:
+            files[name] = stamp
+    return files
+
+
+def _read_marker(folder: Path) -> dict | None:
+    try:
+        data = json.loads((folder / MARKER).read_text(encoding="utf-8", errors="replace")[:2**24])
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
 def mark_folder(folder: str | Path, kind: str) -> None:
-    """Write ``folder``'s marker, which lets a later command recognise it as quadadapt's ``kind``."""
-    (Path(folder) / MARKER).write_text(_marker_text(kind))
+    """Write ``folder``'s marker, which lets a later command recognise it as quadadapt's ``kind``:
+    its kind, the writer, and the manifest of every file in it now (call it when the folder is
+    complete; a file added later is recorded with :func:`record_file`)."""
+    folder = Path(folder)
+    head = json.loads(_marker_text(kind))
+    (folder / MARKER).write_text(json.dumps({**head, "files": _scan(folder)}, sort_keys=True) + "\n")
+
+
+def record_file(path: str | Path) -> None:
+    """Add the file ``path``, just written by quadadapt into a marked folder (a run's exported log
+    or video, a figure), to that folder's manifest, so that a later rerun still recognises the
+    folder as its own; nothing happens where the folder carries no manifest (not ours, or
+    written before manifests)."""
+    path = Path(path)
+    folder = path.parent
+    data = _read_marker(folder)
+    if data is None or not isinstance(data.get("files"), dict):
+        return
+    stamp = _stamp(path)
+    if stamp is None:
+        return
+    data["files"][path.name] = stamp
+    try:
+        write_text_atomic(folder / MARKER, json.dumps(data, sort_keys=True) + "\n")
+    except OutputError:
+        pass  # the file is written; a later rerun then refuses the folder, which loses nothing
 
 
 _SUFFIX_ROOM = 40  # the temporary and old-folder names add at most this many bytes
@@ -212,17 +341,53 @@ def stage_folder(out: str | Path, kind: str, flag: str = "--out") -> Path:
     return tmp
 
 
+_KEEP_EARLIER: set[Path] = set()
+_COMMITTED: dict[Path, Path] = {}
+
+
+def keep_earlier(tmp: str | Path) -> None:
+    """Say that the folder being built in ``tmp`` is an interrupted one: on commit it does not
+    replace a complete earlier folder at its target but is put beside it,
+    ``NAME.interrupted-PID`` (:func:`committed_path` says where)."""
+    _KEEP_EARLIER.add(Path(tmp))
+
+
+def committed_path(out: str | Path) -> Path:
+    """Where this process's last commit onto ``out`` put the folder: ``out`` itself, or the
+    sibling an interrupted folder was put in to keep the earlier one (:func:`keep_earlier`)."""
+    path = Path(out)
+    return _COMMITTED.get(path.resolve(), path)
+
+
+def _interrupted_sibling(target: Path) -> Path:
+    base = target.with_name(f"{target.name}.interrupted-{os.getpid()}")
+    k, candidate = 1, base
+    while candidate.exists() or candidate.is_symlink():
+        candidate, k = base.with_name(f"{base.name}-{k}"), k + 1
+    return candidate
+
+
 def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--out") -> None:
     """Mark the finished folder ``tmp`` (from :func:`stage_folder`) as ``kind`` and rename it onto
     ``out``, replacing the earlier folder there; the target is checked again first (it may have
     changed while the folder was being made). On failure ``tmp`` is removed and ``out`` is left
     as it was; OS errors become :class:`OutputError`. Where the target became something
     quadadapt may not replace (a user's file put there meanwhile), the finished folder is kept
-    beside it as ``NAME.new-PID`` and the error names it: hours of flights are not thrown away."""
+    beside it as ``NAME.new-PID`` and the error names it: hours of flights are not thrown away.
+    An interrupted folder (:func:`keep_earlier`) never replaces a folder with something in it:
+    it goes beside it as ``NAME.interrupted-PID``, so a rerun stopped half way loses neither the
+    earlier run nor what the stopped one flew."""
     tmp, out = Path(tmp), Path(out)
     old = None
+    keep = tmp in _KEEP_EARLIER
+    _KEEP_EARLIER.discard(tmp)
     with _discarding(tmp, out, kind, flag):
         mark_folder(tmp, kind)
+        if keep and out.is_dir() and any(out.iterdir()):
+            beside = _interrupted_sibling(out.resolve())
+            tmp.rename(beside)
+            _COMMITTED[out.resolve()] = beside
+            return
         try:
             target = check_folder_target(out, kind, flag)
         except OutputError as exc:
@@ -241,6 +406,7 @@ def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--ou
             if old is not None:  # put the earlier folder back
                 old.rename(target)
             raise
+        _COMMITTED[target] = out
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
 
@@ -312,6 +478,8 @@ def atomic_path(out: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, path)
+        if path.name != MARKER:
+            record_file(path)  # a file of ours in a marked folder: into its manifest
     except OSError as exc:
         _remove(tmp)
         raise OutputError(f"{path}: could not write the file: {_oserror(exc)}") from None

@@ -33,7 +33,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from quadadapt.errors import QuadadaptError
-from quadadapt.results.outputs import building_folder, discard_folder, stage_folder
+from quadadapt.results.outputs import building_folder, discard_folder, keep_earlier, stage_folder
 from quadadapt.config import Scenario, dump_scenario
 from quadadapt.sim.flight import Flight, FlightResult
 from quadadapt.results.summary import build_summary
@@ -55,6 +55,8 @@ def write_run_folder(result: FlightResult, out_dir: str | Path, tmp: Path | None
     """Write a finished, diverged or interrupted flight to ``out_dir`` (through ``tmp``, from
     :func:`prepare_output`, or a new one); returns its summary."""
     with building_folder(out_dir, "run", tmp) as tmp:
+        if result.interrupted:
+            keep_earlier(tmp)  # a stopped rerun goes beside the earlier run, not over it
         (tmp / SCENARIO).write_text(dump_scenario(result.scenario))
         (tmp / MODEL).write_text(result.vehicle.to_xml())
         np.savez_compressed(tmp / LOG, **result.log)

@@ -35,7 +35,7 @@ from quadadapt.sim import compiled
 from quadadapt.sim.compiled import many as compiled_many
 from quadadapt.sim.compiled import single as compiled_single
 from quadadapt.sim.flight import FlightResult, estimator_answers
-from quadadapt.estimators.guard import EstimatorFault, fmt, nonfinite_rows, watch_sigint
+from quadadapt.estimators.guard import EstimatorFault, fmt, nonfinite_rows, raise_lost_signal, signal_count, watch_sigint
 from quadadapt.sim.loop import ControlLoop, Fault, guard_estimators
 from quadadapt.sim.monitor import divergence_reason, suspects
 from quadadapt.sim.recorder import BLOCK_SAMPLES, Recorder
@@ -53,6 +53,7 @@ class BatchFlight:
         """``nthread``: threads of the batch (results are bit-identical at any count);
         ``full_log``: log every column a single flight logs (default: what summaries need);
         ``path``: ``auto`` / ``python`` / ``compiled`` (:mod:`quadadapt.sim.compiled`)."""
+        self._signals_since = signal_count()  # as Flight's: a lost stopping signal stops the batch
         self.path_requested = path
         if not scenarios:
             raise ScenarioError("sweep: no flights")
@@ -211,11 +212,14 @@ class BatchFlight:
             now = act[:, act_adr] if act is not None else ctrl[:, rotor_ids]
             return tuple(now[:, i].copy() for i in range(4))
 
+        since = self._signals_since
         with np.errstate(all="ignore"):  # flights that diverged keep being updated, unused
             for k in range(self.n_updates):
                 ids = np.flatnonzero(active)
                 if len(ids) == 0:
                     break
+                if k % 64 == 0:
+                    raise_lost_signal(since)  # a Ctrl-C a handler raised where Python dropped it
                 t = float(clock[ids[0]])
                 # The previous period's end is this one's start: same time, same reference.
                 ref = ref_end if ref_end is not None and ref_end_t == t else self._reference(t)

@@ -31,7 +31,8 @@ from quadadapt.plant.vehicle import Vehicle
 from quadadapt.config import Scenario
 from quadadapt.sim import compiled
 from quadadapt.sim.compiled import single as compiled_single
-from quadadapt.estimators.guard import EstimatorFault, Guarded, finite_components, fmt, unguarded, watch_sigint
+from quadadapt.estimators.guard import (EstimatorFault, Guarded, finite_components, fmt, raise_lost_signal, signal_count,
+                                        unguarded, watch_sigint)
 from quadadapt.sim.loop import ControlLoop, Fault, control_callback, guard_estimators  # noqa: F401  (control_callback: public here)
 from quadadapt.sim.monitor import divergence_reason
 from quadadapt.sim import plant_io
@@ -125,6 +126,9 @@ class Flight:
     def __init__(self, scenario: Scenario, rng: np.random.Generator | None = None, path: str | None = None) -> None:
         """``path``: ``auto`` (default: ``$QUADADAPT_PATH``, else auto), ``python`` or
         ``compiled`` (:mod:`quadadapt.sim.compiled`)."""
+        # A stopping signal after this that a handler raised where Python dropped it (in numba's
+        # cache loading, say) stops the flight at its next loop turn (guard.raise_lost_signal).
+        self._signals_since = signal_count()
         self.scenario = scenario
         self.path_requested = path
         self.rng = rng if rng is not None else np.random.default_rng(scenario.seed)
@@ -336,8 +340,11 @@ class Flight:
     def _fly_python(self, progress: Callable[[float], None] | None) -> tuple[str | None, float | None]:
         model, data, io = self.model, self.data, self.io
         step, install, steps = mujoco.mj_step, mujoco.set_mjcb_control, self.steps_per_control
+        since = self._signals_since
         with control_callback(self):
             for k in range(self.n_updates):
+                if k % 64 == 0:
+                    raise_lost_signal(since)  # a Ctrl-C a handler raised where Python dropped it
                 if io is not None:  # events, wind: applied at the start of the period
                     io.before_period(data.time)
                 self._armed = True

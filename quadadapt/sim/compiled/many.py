@@ -14,7 +14,7 @@ from typing import Any, Callable
 import mujoco
 import numpy as np
 
-from quadadapt.estimators.guard import fmt
+from quadadapt.estimators.guard import fmt, raise_lost_signal
 from quadadapt.sim.compiled import driver as D
 from quadadapt.sim.compiled.plan import Plan
 from quadadapt.sim.compiled.plan import build_plan as build
@@ -62,10 +62,13 @@ def fly_batch(bf: Any, progress: Callable[[int], None] | None = None) -> dict[st
     args = plan.period_args()[2:]  # the same arrays every period (refilled in place)
     ids = np.flatnonzero(active)  # the flights still flying: recomputed when one ends
     j, flight_refs = -1, refs[0][None]
+    since = bf._signals_since
     with np.errstate(all="ignore"):
         for k in range(bf.n_updates):
             if len(ids) == 0:
                 break
+            if k % 64 == 0:
+                raise_lost_signal(since)  # a Ctrl-C a handler raised where Python dropped it
             t = float(clock[ids[0]])
             if io is not None and io.apply_events(t, active):  # events of this period (the wind is the kernel's)
                 plan.true_values[:] = np.concatenate([io.true_mass[:, None], io.true_diag, io.true_com], axis=1)

@@ -14,7 +14,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from quadadapt.estimators.guard import fmt
+from quadadapt.estimators.guard import fmt, raise_lost_signal
 from quadadapt.sensors.stage import RealisticSensors
 from quadadapt.sim.compiled import driver as D
 from quadadapt.sim.compiled.engine import mj_step_address, no_control_callback
@@ -54,8 +54,10 @@ def fly_single(flight: Any, progress: Callable[[float], None] | None = None) -> 
     layout = dict(rec.columns)
     k = flight._update_index
     reason = at = None
+    since = flight._signals_since
     with no_control_callback():
         while k < n_updates:
+            raise_lost_signal(since)  # a Ctrl-C a handler raised where Python dropped it
             if io is not None:
                 io.apply_events(data.time)
                 plan.true_values[0] = [io.true_mass[0], *io.true_diag[0], *io.true_com[0]]
