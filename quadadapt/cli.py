@@ -44,6 +44,34 @@ def positive_int(text: str) -> int:
     return value
 
 
+def text(value: str) -> str:
+    """argparse type of a name, path or list: not empty (an empty ``--out ''`` used to mean the
+    default silently) and one line (a folder name with a newline in it is refused too)."""
+    if not value.strip():
+        raise argparse.ArgumentTypeError("must not be empty (leave the option out for its default)")
+    if any(ord(c) < 32 or ord(c) == 127 for c in value):
+        raise argparse.ArgumentTypeError(f"must not hold control characters, got {value[:80]!r}")
+    return value
+
+
+def full_logs(value: str) -> list[int]:
+    """argparse type of ``sweep --full-logs``: comma-separated flight indices (whole numbers >= 0)."""
+    out = []
+    for item in (x.strip() for x in value.split(",")):
+        if not item:
+            continue
+        try:
+            index = int(item)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated flight indices (whole numbers >= 0), got {value[:80]!r}") from None
+        if index < 0:
+            raise argparse.ArgumentTypeError(f"expected flight indices >= 0, got {index}")
+        out.append(index)
+    if not out:
+        raise argparse.ArgumentTypeError("expected at least one flight index")
+    return out
+
+
 DEFAULT_BENCH_DURATION_S = 2.0  # = quadadapt.campaign.bench.DEFAULT_DURATION_S (a test holds them equal)
 
 
@@ -110,6 +138,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from quadadapt.assets import find_scenario
     from quadadapt.results.run_folder import RECORDING, run_scenario
     from quadadapt.config import load_scenario
+
+    if args.keep_serving and not args.serve:
+        raise QuadadaptError("--keep-serving: only with --serve (the server it keeps running)")
     from quadadapt.results.summary import format_table
 
     try:
@@ -311,6 +342,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     scenarios = [load_scenario(find_scenario(p)) for p in paths]
     sweep = args.sweep
     flights, threads = args.flights, args.sweep_threads
+    if sweep is None and not args.campaigns:
+        for flag, value in (("--flights", flights), ("--sweep-duration", args.sweep_duration), ("--sweep-threads", threads)):
+            if value is not None:
+                raise QuadadaptError(f"{flag}: only with --sweep (or --campaigns), which it applies to")
     if args.campaigns:  # the issue's table: the quick benchmark and 300 flights of inertia-1000 on one thread
         sweep = sweep or "inertia-1000"
         flights = flights or 300
@@ -469,8 +504,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=_version(), help="print the versions of quadadapt, mujoco and rerun-sdk, and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     run = sub.add_parser("run", help="fly a scenario and write a run folder")
-    run.add_argument("scenario", help="scenario YAML file, or the name of a shipped scenario (see: quadadapt scenarios)")
-    run.add_argument("--out", help="run folder (default: runs/<scenario name>)")
+    run.add_argument("scenario", type=text, help="scenario YAML file, or the name of a shipped scenario (see: quadadapt scenarios)")
+    run.add_argument("--out", type=text, help="run folder (default: runs/<scenario name>)")
     viewer = run.add_mutually_exclusive_group()
     viewer.add_argument("--spawn", action="store_true", help="open the recording in a Rerun viewer afterwards")
     viewer.add_argument("--serve", action="store_true", help="serve the recording to a web viewer on 127.0.0.1 afterwards, until Ctrl-C")
@@ -479,35 +514,35 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also fly the fixed-nominal and fixed-true baselines into OUT-fixed-nominal and OUT-fixed-true, and compare")
     run.set_defaults(func=_cmd_run)
     cmp = sub.add_parser("compare", help="estimated against true inertia across run folders")
-    cmp.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders (or sweep flight folders), in the order to list them")
-    cmp.add_argument("--format", choices=("table", "markdown", "json"), default="table", help="output form (default: table)")
+    cmp.add_argument("runs", type=text, nargs="+", metavar="RUN_DIR", help="run folders (or sweep flight folders), in the order to list them")
+    cmp.add_argument("--format", type=text, choices=("table", "markdown", "json"), default="table", help="output form (default: table)")
     cmp.set_defaults(func=_cmd_compare)
     figures = sub.add_parser("figures", help="figures (the paper's Figs. 1-8 and the inertia) from run folders, as PNG, PDF or SVG")
-    figures.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders with a flight.npz (each gets a figures/ folder)")
+    figures.add_argument("runs", type=text, nargs="+", metavar="RUN_DIR", help="run folders with a flight.npz (each gets a figures/ folder)")
     figures.add_argument("--format", type=figure_formats, default=["png"], help="comma-separated formats among png, pdf, svg (default: png)")
     figures.add_argument("--dpi", type=bounded("MIN_DPI", "MAX_DPI", int, "quadadapt.results.figures"), default=200,
                          help="resolution of PNG output in dots per inch, 10 to 600 (default: 200)")
     figures.add_argument("--include-transient", action="store_true", help="let the y ranges include the first 0.5 s (left out by default)")
     figures.set_defaults(func=_cmd_figures)
     view = sub.add_parser("view", help="open one run's recording, or several runs compared in one Rerun viewer")
-    view.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run folders, sweep flight folders (summary only: shown by their final estimates) or a sweep's output folder (its flights)")
+    view.add_argument("runs", type=text, nargs="+", metavar="RUN_DIR", help="run folders, sweep flight folders (summary only: shown by their final estimates) or a sweep's output folder (its flights)")
     view.add_argument("--serve", action="store_true", help="serve a web viewer instead of opening the native one")
     view.add_argument("--keep-serving", action="store_true", help="leave the viewer or server running when this command ends (default: stop it)")
-    view.add_argument("--bind", default="127.0.0.1", help="address the viewer's servers bind to (default: 127.0.0.1, this machine only)")
+    view.add_argument("--bind", type=text, default="127.0.0.1", help="address the viewer's servers bind to (default: 127.0.0.1, this machine only)")
     view.add_argument("--port", type=bounded(1, 65535, int), default=9876, help="gRPC port of the viewer (default: 9876)")
     view.add_argument("--web-port", type=bounded(1, 65535, int), default=9090, help="HTTP port of the web viewer with --serve (default: 9090)")
     view.add_argument("--include-transient", action="store_true", help="let the plots' y ranges include the first 0.5 s")
-    view.add_argument("--save", metavar="FILE", help="write the recording that would be opened (one run's, or the comparison; .rrd) to FILE and open nothing")
+    view.add_argument("--save", type=text, metavar="FILE", help="write the recording that would be opened (one run's, or the comparison; .rrd) to FILE and open nothing")
     view.set_defaults(func=_cmd_view)
     replay = sub.add_parser("replay", help="replay a run in MuJoCo's passive viewer (needs a display)")
-    replay.add_argument("run", metavar="RUN_DIR", help="run folder with model.xml and flight.npz")
+    replay.add_argument("run", type=text, metavar="RUN_DIR", help="run folder with model.xml and flight.npz")
     replay.add_argument("--speed", type=bounded("MIN_SPEED", "MAX_SPEED", float, _REPLAY), default=1.0,
                         help="flight seconds per wall second, 0.001 to 1000: 1 real time, 0.25 four times slower (default: 1)")
     replay.add_argument("--loop", action="store_true", help="start again at the end until the viewer is closed")
     replay.set_defaults(func=_cmd_replay)
     video = sub.add_parser("video", help="render a run to a video through MuJoCo's offscreen renderer (headless)")
-    video.add_argument("run", metavar="RUN_DIR", help="run folder with model.xml and flight.npz")
-    video.add_argument("--out", help="video file, .mp4 or .gif (also .mkv, .mov, .avi; default: RUN_DIR/flight.mp4)")
+    video.add_argument("run", type=text, metavar="RUN_DIR", help="run folder with model.xml and flight.npz")
+    video.add_argument("--out", type=text, help="video file, .mp4 or .gif (also .mkv, .mov, .avi; default: RUN_DIR/flight.mp4)")
     video.add_argument("--fps", type=bounded("MIN_FPS", "MAX_FPS", float, _REPLAY), default=30.0,
                        help="frames per second of video, 0.1 to 240 (default: 30)")
     video.add_argument("--speed", type=bounded("MIN_SPEED", "MAX_SPEED", float, _REPLAY), default=1.0,
@@ -521,16 +556,16 @@ def build_parser() -> argparse.ArgumentParser:
                             "most 2e10 pixels in all)")
     video.set_defaults(func=_cmd_video)
     export = sub.add_parser("export", help="the flight log as a CSV or Parquet table")
-    export.add_argument("run", metavar="RUN_DIR", help="run folder with a flight.npz")
-    export.add_argument("--format", choices=("csv", "parquet"), default="csv", help="table format (parquet needs pyarrow; default: csv)")
-    export.add_argument("--out", help="output file (default: RUN_DIR/flight.csv or flight.parquet)")
+    export.add_argument("run", type=text, metavar="RUN_DIR", help="run folder with a flight.npz")
+    export.add_argument("--format", type=text, choices=("csv", "parquet"), default="csv", help="table format (parquet needs pyarrow; default: csv)")
+    export.add_argument("--out", type=text, help="output file (default: RUN_DIR/flight.csv or flight.parquet)")
     export.set_defaults(func=_cmd_export)
     bench_help = ("what every scenario (and the campaigns) cost against plain MuJoCo stepping; the default (every "
                   "shipped scenario, both paths, 2 s each, 3 rounds) takes 1-2 minutes on 2 cores (more when they are busy)")
     bench = sub.add_parser("bench", help=bench_help, description=bench_help[0].upper() + bench_help[1:] + ".")
-    bench.add_argument("scenarios", nargs="*", help="scenario files or names of shipped scenarios (default: every shipped "
+    bench.add_argument("scenarios", type=text, nargs="*", help="scenario files or names of shipped scenarios (default: every shipped "
                        "scenario); a path a flight cannot take is shown as refused, with its reason")
-    bench.add_argument("--scenarios", dest="pick", metavar="A,B", help="the same as a comma-separated list")
+    bench.add_argument("--scenarios", type=text, dest="pick", metavar="A,B", help="the same as a comma-separated list")
     bench.add_argument("--duration", type=_bench_duration, default=DEFAULT_BENCH_DURATION_S,
                        help=f"seconds to fly each scenario, or 'own' for its own duration (default {DEFAULT_BENCH_DURATION_S:g}; "
                             "its events after that are left out, with a note)")
@@ -541,7 +576,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--benchmark", action="store_true",
                        help="also the benchmark campaign end to end ('quadadapt benchmark --quick', about a minute a "
                             "round) against mujoco.batch alone on the same steps")
-    bench.add_argument("--sweep", help="also a cut of this sweep (a file, or the name of a shipped sweep) on mujoco.batch "
+    bench.add_argument("--sweep", type=text, help="also a cut of this sweep (a file, or the name of a shipped sweep) on mujoco.batch "
                                        "on each path and end to end, against the engine alone")
     bench.add_argument("--flights", type=positive_int, help="flights of --sweep to fly (default: its chunk size)")
     bench.add_argument("--sweep-duration", type=positive_float, help="fly the sweep's flights for this many seconds")
@@ -549,49 +584,49 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--campaigns", action="store_true",
                        help="--benchmark, and --sweep inertia-1000 --flights 300 --sweep-threads 1 (unless given): "
                             "several minutes a round")
-    bench.add_argument("--json", default=str(Path("runs") / "bench.json"), metavar="FILE",
+    bench.add_argument("--json", type=text, default=str(Path("runs") / "bench.json"), metavar="FILE",
                        help="where to write the numbers, a .json file, checked before measuring (default: runs/bench.json)")
     bench.set_defaults(func=_cmd_bench)
     sweep = sub.add_parser("sweep", help="a campaign of flights on mujoco.batch, locally or on Dask")
-    sweep.add_argument("sweep", help="sweep YAML file, or the name of a shipped sweep (see: quadadapt scenarios)")
-    sweep.add_argument("--out", help="output folder (default: runs/sweep-<name>)")
+    sweep.add_argument("sweep", type=text, help="sweep YAML file, or the name of a shipped sweep (see: quadadapt scenarios)")
+    sweep.add_argument("--out", type=text, help="output folder (default: runs/sweep-<name>)")
     where = sweep.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", help="address of a Dask scheduler")
+    where.add_argument("--scheduler", type=text, help="address of a Dask scheduler")
     where.add_argument("--workers", type=int, help="start a local Dask cluster of N worker processes")
     sweep.add_argument("--allow-failures", action="store_true",
                        help="exit 0 even when some flights diverge or miss their expectations (default: exit 1)")
-    sweep.add_argument("--full-logs", type=lambda v: [int(x) for x in v.split(",") if x], default=[],
+    sweep.add_argument("--full-logs", type=full_logs, default=[],
                        help="comma-separated flight numbers to also fly alone with a full run folder")
     sweep.set_defaults(func=_cmd_sweep)
     benchmark = sub.add_parser("benchmark", help="the online inertia-identification benchmark: a suite of cases x seeds, "
                                                  "every estimator on the same flights, a scoreboard")
-    benchmark.add_argument("suite", nargs="?", help="suite file, or the name of a shipped suite (default: standard)")
-    benchmark.add_argument("--estimators", help="comma-separated: suite entries' names, zoo types (rls, iv, ...), or "
+    benchmark.add_argument("suite", type=text, nargs="?", help="suite file, or the name of a shipped suite (default: standard)")
+    benchmark.add_argument("--estimators", type=text, help="comma-separated: suite entries' names, zoo types (rls, iv, ...), or "
                                                 "module:Class / file.py:Class (default: the suite's list)")
     where = benchmark.add_mutually_exclusive_group()
-    where.add_argument("--scheduler", help="address of a Dask scheduler")
+    where.add_argument("--scheduler", type=text, help="address of a Dask scheduler")
     where.add_argument("--workers", type=int, help="start a local Dask cluster of N worker processes")
-    benchmark.add_argument("--base", help="fly the suite on this scenario instead of its base: a scenario file or a shipped "
+    benchmark.add_argument("--base", type=text, help="fly the suite on this scenario instead of its base: a scenario file or a shipped "
                                           "scenario's name (crazyflie-identify); sizes scale to its vehicle (the suite's scale:)")
     benchmark.add_argument("--quick", action="store_true", help="the suite's quick form (fewer seeds, shorter flights)")
-    benchmark.add_argument("--out", help="output folder (default: runs/benchmark-<suite>[-quick]; with --base, "
+    benchmark.add_argument("--out", type=text, help="output folder (default: runs/benchmark-<suite>[-quick]; with --base, "
                                           "runs/benchmark-<suite>-<base>[-quick])")
     benchmark.set_defaults(func=_cmd_benchmark)
     # identify-log: a real flight log through the estimators (the work: quadadapt/results/identify_log.py)
     identify_log = sub.add_parser("identify-log", help="identify the inertia from a recorded flight log (Crazyflie uSD, "
                                                        "CSV or Parquet) with the estimators and the offline fit")
-    identify_log.add_argument("log", metavar="LOG", help="log file (Crazyflie uSD, PX4 ULog, or a CSV/Parquet table: see docs/real-flights.md), "
+    identify_log.add_argument("log", type=text, metavar="LOG", help="log file (Crazyflie uSD, PX4 ULog, or a CSV/Parquet table: see docs/real-flights.md), "
                                                          "or a shipped Crazyflie segment (log10_35_65, log15_55_90, log16_32_38, log16_45_49)")
-    identify_log.add_argument("--vehicle", default="crazyflie2", help="vehicle whose models/<vehicle>/params.yaml gives the "
+    identify_log.add_argument("--vehicle", type=text, default="crazyflie2", help="vehicle whose models/<vehicle>/params.yaml gives the "
                                                                       "thrust curve, rotor geometry and motor lag (default: crazyflie2)")
-    identify_log.add_argument("--segment", metavar="T0:T1", help="time slice of the log in its own clock, seconds (default: all)")
-    identify_log.add_argument("--estimators", help="comma-separated: recommended (the preset), zoo types (rls, iv, ...), "
+    identify_log.add_argument("--segment", type=text, metavar="T0:T1", help="time slice of the log in its own clock, seconds (default: all)")
+    identify_log.add_argument("--estimators", type=text, help="comma-separated: recommended (the preset), zoo types (rls, iv, ...), "
                                                    "module:Class, or a YAML file of scenario estimators: entries; the "
                                                    "row_std_nm of rls/iv/recommended follows the vehicle unless given "
                                                    "(default: recommended,rls,iv)")
     identify_log.add_argument("--motor-tau-s", type=bounded(0, 10), metavar="X",
                               help="first-order motor lag on the command, s (default: the vehicle's, 0.0716 for crazyflie2)")
-    identify_log.add_argument("--out", help="run folder (default: runs/identify-log-<log name>)")
+    identify_log.add_argument("--out", type=text, help="run folder (default: runs/identify-log-<log name>)")
 
     def _identify_log(args: argparse.Namespace) -> int:
         from quadadapt.results.identify_log import command
@@ -602,7 +637,7 @@ def build_parser() -> argparse.ArgumentParser:
     scenarios = sub.add_parser("scenarios", help="list the shipped scenarios and sweeps, one line each")
     scenarios.set_defaults(func=_cmd_scenarios)
     validate = sub.add_parser("validate", help="check scenario files without flying them")
-    validate.add_argument("scenarios", nargs="+", metavar="FILE", help="scenario or sweep files, or names of shipped scenarios or sweeps")
+    validate.add_argument("scenarios", type=text, nargs="+", metavar="FILE", help="scenario or sweep files, or names of shipped scenarios or sweeps")
     validate.set_defaults(func=_cmd_validate)
     schema = sub.add_parser("schema", help="print the JSON Schema of scenario files (or of sweep files with --sweep)")
     schema.add_argument("--sweep", action="store_true", help="the schema of sweep files instead")

@@ -92,3 +92,51 @@ def test_baselines_fly_when_a_shadow_steers_the_adaptive_flight(tmp_path, capsys
         summary = json.loads((tmp_path / f"bl-{variant}" / "summary.json").read_text())
         assert summary["variant"] == variant and summary["control_estimator"] == "paper"
         assert "ls" in summary["estimators"]
+
+
+# Found by a fuzz pass of the command line: silent defaults, ignored flags, misleading or
+# internal messages. Each is one line on stderr and exit 2 now, before anything runs.
+_FLY = "name: tiny\nsimulation: {duration_s: 0.02}\nlogging: {rate_hz: 100, rerun: false}\n"
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["run", "{s}", "--out", ""], "--out: must not be empty"),
+    (["run", "{s}", "--keep-serving", "--out", "{t}/ks"], "--keep-serving: only with --serve"),
+    (["run", "identfy"], "did you mean the shipped scenario 'identify'?"),
+    (["run", "{t}/sweep.yaml"], "looks like a sweep file; fly it with quadadapt sweep"),
+    (["sweep", "{s}"], "looks like a scenario file; fly it with quadadapt run"),
+    (["sweep", "small", "--full-logs", "abc"], "expected comma-separated flight indices"),
+    (["sweep", "nosuch"], "nor a shipped sweep name"),
+    (["benchmark", "--quick", "--estimators", ""], "--estimators: must not be empty"),
+    (["bench", "identify", "--flights", "3"], "--flights: only with --sweep"),
+    (["bench", "identify", "--sweep-threads", "2"], "--sweep-threads: only with --sweep"),
+    (["run", "{s}", "--out", "{t}/a\nb"], "must not hold control characters"),
+])
+def test_empty_ignored_or_mixed_up_arguments_are_one_line(tmp_path, capsys, argv, says):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(_FLY)
+    (tmp_path / "sweep.yaml").write_text(f"name: sw\nbase: {scenario}\ngrid: {{seed: [1, 2]}}\n")
+    try:
+        code = main([a.replace("{s}", str(scenario)).replace("{t}", str(tmp_path)) for a in argv])
+    except SystemExit as exc:  # argparse's own errors: one line and exit 2 (cli._Parser)
+        code = exc.code
+    err = capsys.readouterr().err
+    assert code == 2 and says in err and err.count("\n") == 1, err
+    assert not (tmp_path / "ks").exists() and not any(p.name.startswith("a") for p in tmp_path.iterdir())
+
+
+def test_export_of_a_run_stopped_at_t0_is_a_header_only_table(tmp_path, capsys):
+    """A run interrupted as it starts keeps a log of 0 samples: export writes its columns and no
+    rows (it used to be a traceback from reshaping an empty array)."""
+    import numpy as np
+
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(_FLY)
+    run = tmp_path / "run"
+    assert main(["run", str(scenario), "--out", str(run)]) in (0, 1)
+    log = dict(np.load(run / "flight.npz"))
+    np.savez_compressed(run / "flight.npz", **{k: v[:0] for k, v in log.items()})
+    capsys.readouterr()
+    assert main(["export", str(run), "--out", str(tmp_path / "t.csv")]) == 0
+    lines = (tmp_path / "t.csv").read_text().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("t_s,pos_m_x")

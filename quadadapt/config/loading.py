@@ -97,13 +97,27 @@ def _check_expanded_size(root: Node) -> None:
     size(root)
 
 
+def _shipped_hint(path: Path, kind: str) -> str:
+    """For a bare name that is not a file: the closest shipped scenario or sweep name, if any."""
+    if Path(path).suffix or len(Path(path).parts) != 1 or kind not in ("scenario", "sweep"):
+        return ""
+    import difflib
+
+    from quadadapt.assets import shipped_scenarios, shipped_sweeps
+
+    names = list((shipped_scenarios() if kind == "scenario" else shipped_sweeps()).keys())
+    close = difflib.get_close_matches(str(path)[:100], names, n=1)
+    what = "shipped scenario" if kind == "scenario" else "shipped sweep"
+    return f" (did you mean the {what} {close[0]!r}?)" if close else f" nor a {what} name (quadadapt scenarios lists them)"
+
+
 def read_text(path: Path, kind: str) -> str:
     """The file's text, or one line saying why not (missing, not a regular file, too large,
     not UTF-8 text)."""
     try:
         info = os.stat(path)
     except FileNotFoundError:
-        raise ScenarioError(f"{path}: no such {kind} file") from None
+        raise ScenarioError(f"{path}: no such {kind} file{_shipped_hint(path, kind)}") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read: {exc.strerror or exc}") from None
     if stat.S_ISDIR(info.st_mode):

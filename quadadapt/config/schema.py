@@ -1048,6 +1048,12 @@ def load_scenario(path: str | Path) -> Scenario:
     raw = read_yaml(path, "scenario")
     if raw is None:
         raw = {}
+    if isinstance(raw, dict):
+        sweepish = [k for k in ("base", "grid", "random", "overrides") if k in raw]
+        if sweepish:  # a sweep file given where a scenario goes: say so, not "base: unknown key"
+            keys = ", ".join(f"{k}:" for k in sweepish)
+            raise ScenarioError(f"{path}: {keys} {'is a sweep key' if len(sweepish) == 1 else 'are sweep keys'}, not a "
+                                "scenario's: this looks like a sweep file; fly it with quadadapt sweep")
     named_by_file = isinstance(raw, dict) and "name" not in raw
     if named_by_file:
         raw = {"name": path.stem, **raw}

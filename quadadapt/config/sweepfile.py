@@ -249,8 +249,12 @@ def parse_sweep_file(raw: Any, source: str = "sweep") -> SweepFile:
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: expected a mapping")
     try:
+        scenario_keys = _scenario_keys()
         for key in raw:  # unknown keys before a missing base, as before
             if key not in SWEEP_KEYS:
+                if key in scenario_keys and "base" not in raw:
+                    raise ScenarioError(f"{_key_text(key)}: a scenario's key, not a sweep's: this looks like a scenario "
+                                        "file; fly it with quadadapt run (a sweep names its scenario in base:)")
                 hint = difflib.get_close_matches(str(key)[:MAX_KEY], SWEEP_KEYS, n=1)
                 extra = f"; did you mean {hint[0]!r}?" if hint else f"; known keys: {', '.join(SWEEP_KEYS)}"
                 raise ScenarioError(f"{_key_text(key)}: unknown key{extra}")
@@ -485,13 +489,23 @@ def validate_sweep(path: str | Path) -> tuple[str, int]:
     return parsed.name or path.stem, total
 
 
+def _scenario_keys() -> frozenset[str]:
+    import dataclasses
+
+    from quadadapt.config.schema import Scenario
+
+    return frozenset(f.name for f in dataclasses.fields(Scenario))
+
+
 def is_sweep_file(path: str | Path) -> bool:
-    """A YAML mapping with a ``base`` key is a sweep file (scenarios have no such key)."""
+    """A YAML mapping with a ``base``, ``grid``, ``random`` or ``overrides`` key is a sweep file
+    (scenarios have none of them; a sweep whose ``base:`` is misspelt or missing is still one,
+    and is told so as a sweep)."""
     try:
         raw = read_yaml(path, "scenario")
     except ScenarioError:
         return False
-    return isinstance(raw, dict) and "base" in raw
+    return isinstance(raw, dict) and any(k in raw for k in ("base", "grid", "random", "overrides"))
 
 
 def sweep_json_schema() -> dict[str, Any]:

@@ -42,7 +42,7 @@ def flat_columns(log: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         if v.ndim == 1:
             out[key] = v
             continue
-        v = v.reshape(len(v), -1)
+        v = v.reshape(len(v), int(np.prod(v.shape[1:])))  # also a log of 0 samples (a run stopped at t = 0)
         names = SUFFIXES.get(key, ("x", "y", "z") if v.shape[1] == 3 else tuple(str(i + 1) for i in range(v.shape[1])))
         if len(names) != v.shape[1]:
             names = tuple(str(i + 1) for i in range(v.shape[1]))
