@@ -13,6 +13,7 @@ regression (O(dt²)). Over 12 s both stay far below 0.1 %, the tolerance used (m
 from __future__ import annotations
 
 import json
+import re
 import math
 
 import numpy as np
@@ -495,3 +496,45 @@ def test_a_bad_ulog_is_one_line(tmp_path, flight):
     broken.write_bytes(b"ULog\x01\x12\x35\x01" + b"\xff" * 40)
     with pytest.raises(LogInputError, match="LOG .*broken.ulg"):
         read_log(broken, VEHICLE)
+
+
+# Found by a fuzz pass: logs that used to be read and "identified" (a 10 Hz table gave a negative
+# Iy reported as identified; commands of 3.0 gave 1e-24 kg·m²; rates of 1e300 a LinAlgError
+# traceback), and tables whose header misled the message. Each is one line naming LOG now.
+def _clean(n: int = 400, rate_hz: float = 500.0):
+    t = np.arange(n) / rate_hz
+    w = np.stack([np.sin(3 * t), np.cos(2 * t), 0.5 * np.sin(t)], axis=1)
+    u = np.full((n, 4), 0.5) + 0.05 * np.sin(5 * t)[:, None]
+    return t, w, u
+
+
+@pytest.mark.parametrize("change, kind, says", [
+    (lambda t, w, u: (t * 50, w, u), "command", "logged at 10 Hz; the estimators need at least 100 Hz"),
+    (lambda t, w, u: (t, w * 1e300, u), "command", "more than any gyro measures"),
+    (lambda t, w, u: (t, np.rad2deg(w) * 40, u), "command", "rates go in rad/s"),
+    (lambda t, w, u: (t, w, u * 6), "command", "outside 0..1 (normalised commands)"),
+    (lambda t, w, u: (t, w, -u), "command", "outside 0..1"),
+    (lambda t, w, u: (t, w, -u), "thrust", "is negative"),
+])
+def test_a_log_out_of_its_physical_range_is_refused(change, kind, says):
+    t, w, u = change(*_clean())
+    with pytest.raises(LogInputError, match=re.escape(says)):
+        FlightLog("x.csv", t, w, u, kind)
+    FlightLog("x.csv", *_clean(), kind)  # the clean one is read
+
+
+def test_a_tables_header_is_read_as_a_spreadsheet_writes_it(tmp_path):
+    """A UTF-8 byte-order mark before the header (Excel's CSV) is not part of the first column's
+    name; a column named twice is said so, not "no rotor group"."""
+    t, w, u = _clean()
+    path = tmp_path / "log.csv"
+    write_csv(path, t, w, u)
+    text = path.read_text()
+    (tmp_path / "bom.csv").write_text("\ufeff" + text, encoding="utf-8")
+    assert len(read_log(tmp_path / "bom.csv", load_vehicle("crazyflie2"))) == len(t)
+    lines = text.splitlines()
+    header = lines[0].split(",")
+    dup = [h if h != "u4" else "u1" for h in header]
+    (tmp_path / "dup.csv").write_text("\n".join([",".join(dup), *lines[1:]]) + "\n")
+    with pytest.raises(LogInputError, match="column 'u1' appears more than once"):
+        read_log(tmp_path / "dup.csv", load_vehicle("crazyflie2"))

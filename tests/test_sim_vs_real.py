@@ -147,12 +147,18 @@ def test_the_attitude_the_predictions_start_from_does_not_matter(flight):
     np.testing.assert_allclose(b.predictions[0].predicted_rad_s, a.predictions[0].predicted_rad_s, rtol=0, atol=1e-9)
 
 
-def test_a_log_too_slow_for_the_simulator_is_reported_not_fatal(flight):
-    """A 50 Hz log: the scenario schema refuses a 20 ms physics step; identify-log says so in the
-    block and carries on."""
+def test_a_log_too_slow_for_the_simulator_is_reported_not_fatal(flight, monkeypatch):
+    """A 50 Hz log is refused when it is read (every format, as PX4's ULog reader did: the
+    estimators' 50 ms windows need several samples); should one get past that bound, the
+    scenario schema refuses a 20 ms physics step and identify-log says so in the block and
+    carries on."""
+    from quadadapt.logs import replay as replay_mod
     from quadadapt.results import identify_log as il
 
     t, omega, u = flight
+    with pytest.raises(replay_mod.LogInputError, match="logged at 50.5 Hz; the estimators need at least 100 Hz"):
+        FlightLog("slow", t[::20], omega[::20], u[::20], "command")
+    monkeypatch.setattr(replay_mod, "MIN_RATE_HZ", 10.0)
     slow = prepare(FlightLog("slow", t[::20], omega[::20], u[::20], "command"), VEHICLE)
     summary = {"references": {}, "recommended_estimator": None,
                "offline_fit": {"inertia_kg_m2": list(TRUE_KG_M2), "window_s": 0.05}}

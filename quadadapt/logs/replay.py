@@ -54,6 +54,9 @@ RATE_COLUMNS = ("p", "q", "r")
 TIME_COLUMN = "time_s"
 MAX_TABLE_BYTES = 2**30  # a columnar log larger than 1 GiB is refused before it is read
 MAX_RECORDS = 50_000_000  # ~14 h at 1 kHz
+MIN_RATE_HZ = 100.0  # the estimators' 50 ms windows need several samples, and the motor lag (tens of ms) resolved
+MAX_RATE_RAD_S = 100.0  # above any MEMS gyro's range (2000 deg/s = 35 rad/s): a larger rate is a unit or a glitch
+COMMAND_SLACK = 0.05  # normalised commands are 0..1; a little outside is rounding or a trim, more is another unit
 MOTOR_CMD_FULL_SCALE = 65535  # the Crazyflie's 16-bit motor command: u = cmd / 65535
 DEFAULT_MAX_GAP_PERIODS = 3.0
 SEGMENT_TOLERANCE_S = 0.05  # a segment's ends may lie this far outside the log's first/last record
@@ -189,9 +192,29 @@ class FlightLog:
             k = int(np.flatnonzero(dt <= 0)[0])
             raise LogInputError(f"LOG {self.source}: time does not increase at record {k + 1} "
                                 f"({t[k]:.6f} s then {t[k + 1]:.6f} s)")
+        rate_hz = 1.0 / float(np.median(dt))
+        if not rate_hz >= MIN_RATE_HZ:
+            raise LogInputError(f"LOG {self.source}: logged at {rate_hz:.3g} Hz; the estimators need at least "
+                                f"{MIN_RATE_HZ:g} Hz (their 50 ms windows need several samples each)")
+        big = np.flatnonzero(np.abs(np.asarray(self.gyro_rad_s, dtype=float)).max(axis=1) > MAX_RATE_RAD_S)
+        if big.size:
+            k = int(big[0])
+            raise LogInputError(f"LOG {self.source}: body rate of {np.abs(self.gyro_rad_s[k]).max():.3g} rad/s at record "
+                                f"{k}, more than any gyro measures ({MAX_RATE_RAD_S:g} rad/s): rates go in rad/s")
+        rotor = np.asarray(self.rotor, dtype=float)
+        low, high = (-COMMAND_SLACK, 1.0 + COMMAND_SLACK) if self.rotor_kind == "command" else (0.0, math.inf)
+        bad = np.flatnonzero(((rotor < low) | (rotor > high)).any(axis=1))
+        if bad.size:
+            k = int(bad[0])
+            where = "outside 0..1 (normalised commands)" if self.rotor_kind == "command" else "negative"
+            raise LogInputError(f"LOG {self.source}: rotor {self.rotor_kind} {_vals(rotor[k])} at record {k} is {where}")
 
     def __len__(self) -> int:
         return int(np.asarray(self.time_s).shape[0])
+
+
+def _vals(row: np.ndarray) -> str:
+    return "(" + ", ".join(f"{v:.4g}" for v in row) + ")"
 
 
 def _from_usd(path: Path, vehicle: LogVehicle) -> FlightLog:
@@ -218,6 +241,9 @@ def _from_usd(path: Path, vehicle: LogVehicle) -> FlightLog:
 
 def _table(names: list[str], data: dict[str, np.ndarray], source: str) -> FlightLog:
     """A columnar table (column name → values) → FlightLog, with the columns' rules checked."""
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise LogInputError(f"LOG {source}: column {', '.join(map(repr, twice[:3]))} appears more than once in the header")
     missing = [c for c in (TIME_COLUMN, *RATE_COLUMNS) if c not in data]
     groups = [k for k, cols in ROTOR_GROUPS.items() if all(c in data for c in cols)]
     if missing:
@@ -234,7 +260,7 @@ def _table(names: list[str], data: dict[str, np.ndarray], source: str) -> Flight
 
 def _from_csv(path: Path) -> FlightLog:
     try:
-        with path.open(newline="", encoding="utf-8") as f:
+        with path.open(newline="", encoding="utf-8-sig") as f:  # -sig: the byte-order mark spreadsheets write
             reader = csv.reader(line for line in f if line.strip() and not line.lstrip().startswith("#"))
             header = next(reader, None)
             if header is None:

@@ -332,10 +332,16 @@ def offline_fit(replay: Replay, window_s: float | None = DEFAULT_WINDOW_S, instr
         sol = np.linalg.solve(gram, z_diag.T @ b) if ok else np.full(5, np.nan)
         full = np.full(8, np.nan)
     else:
-        sol, _, rank, _ = np.linalg.lstsq(a_diag, b, rcond=None)
+        try:
+            sol, _, rank, _ = np.linalg.lstsq(a_diag, b, rcond=None)
+        except np.linalg.LinAlgError:  # the SVD did not converge (values near the float range): no answer
+            sol, rank = np.full(5, np.nan), 0
         if rank < 5:
             sol = np.full(5, np.nan)
-        full, _, rank8, _ = np.linalg.lstsq(a_full, b, rcond=None)
+        try:
+            full, _, rank8, _ = np.linalg.lstsq(a_full, b, rcond=None)
+        except np.linalg.LinAlgError:
+            full, rank8 = np.full(8, np.nan), 0
         if rank8 < 8:
             full = np.full(8, np.nan)
     diag = sol[:3]
@@ -645,7 +651,8 @@ def format_table(summary: dict[str, Any]) -> str:
     lines.append(head)
 
     def row(label: str, values, vs_off, vs_refs) -> str:
-        text = f"{label:<24}" + "".join(f"{_fmt(v, '>11.4e')}" for v in values)
+        text = f"{label:<24}" + "".join(f"{_fmt(v, '>11.4e')}".rjust(11) if v is None or v >= 0 else " " + _fmt(v, ">10.3e")
+                                        for v in values)  # a minus sign keeps a space before it
         text += "   " + "/".join(_fmt(v, "+.1f") for v in vs_off) if vs_off is not None else "   " + "-"
         for k in refs:
             text += "   " + "/".join(_fmt(v, "+.1f") for v in vs_refs[k])
