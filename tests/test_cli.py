@@ -140,3 +140,36 @@ def test_export_of_a_run_stopped_at_t0_is_a_header_only_table(tmp_path, capsys):
     assert main(["export", str(run), "--out", str(tmp_path / "t.csv")]) == 0
     lines = (tmp_path / "t.csv").read_text().splitlines()
     assert len(lines) == 1 and lines[0].startswith("t_s,pos_m_x")
+
+
+@pytest.mark.parametrize("text, says", [
+    ("simulation: {duration_s: 010}\n", "'010' has a leading zero, which YAML 1.1 reads as an octal number"),
+    ("simulation: {control_rate_hz: 01750}\n", "leading zero"),
+    ("simulation: {duration_s: 1:30}\n", "'1:30' is a base-60 number in YAML 1.1"),
+    ("simulation: {duration_s: 0.0005}\n", "shorter than one control period (0.001 s): nothing would fly"),
+    ("simulation: {duration_s: 0.000001}\n", "nothing would fly"),
+])
+def test_a_number_yaml_would_change_or_a_flight_of_nothing_is_refused(tmp_path, capsys, text, says):
+    """Found by the fuzz pass: `duration_s: 010` flew 8 s (YAML 1.1 octal), `1:30` 90 s (base 60),
+    and a duration under one control period flew nothing and passed its expectations."""
+    path = tmp_path / "s.yaml"
+    path.write_text("name: n\n" + text)
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert says in err and err.count("\n") == 1, err
+
+
+def test_a_duration_that_is_not_whole_periods_is_said(tmp_path, capsys):
+    path = tmp_path / "s.yaml"
+    path.write_text("name: n\nsimulation: {duration_s: 0.0125}\nlogging: {rate_hz: 100, rerun: false}\n")
+    main(["run", str(path), "--out", str(tmp_path / "r")])
+    assert "the flight ends at 0.012 s" in capsys.readouterr().err
+
+
+def test_a_suites_misspelt_estimator_type_is_named_not_its_control_role(tmp_path, capsys):
+    suite = tmp_path / "suite.yaml"
+    suite.write_text("name: t\npaths: {hover: {trajectory: {type: hover}}}\nconditions: {ideal: {}}\n"
+                     "seeds: {count: 1}\nestimators: [{type: rsl}]\ncontrol_role: [rls]\n")
+    assert main(["benchmark", str(suite), "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err
+    assert "estimators[0].type" in err and "did you mean 'rls'?" in err and "control_role" not in err, err

@@ -340,6 +340,22 @@ def find_base(name_or_path: str) -> Path:
     return path
 
 
+def _check_entry_types(entries: list[dict]) -> None:
+    """Each suite entry's ``type`` one the scenario schema knows, or one line naming the entry."""
+    import difflib
+
+    from quadadapt.config.schema import RECOMMENDED
+    from quadadapt.estimators.zoo import ZOO
+
+    types = sorted([*ZOO, "custom", RECOMMENDED])
+    for j, e in enumerate(entries):
+        t = e.get("type")
+        if t not in types:
+            hint = difflib.get_close_matches(str(t)[:100], types, n=1)
+            raise ScenarioError(f"estimators[{j}].type: must be one of {', '.join(types)}, got {str(t)[:80]!r}"
+                                + (f" (did you mean {hint[0]!r}?)" if hint else ""))
+
+
 def resolve_estimators(entries: list, chosen: list[str] | None = None) -> list[dict]:
     """Scenario ``estimators:`` entries from the suite's list, or from ``--estimators`` names:
     a name of a suite entry, a zoo type (``rls``: its defaults), or ``module:Class`` /
@@ -442,6 +458,7 @@ def control_role_names(suite: SuiteFile, entries: list[dict] | None = None) -> l
             raise ScenarioError(f"control_role[{i}]: 'paper' flies every flight already (the control-role entry); "
                                 "name the estimators to promote")
         if name not in known:
+            _check_entry_types(entries)  # a misspelt entry's type is the fault, not the name that misses it
             raise _unknown(f"control_role[{i}]", name, known)
         if chosen.index(name) != i:
             raise ScenarioError(f"control_role[{i}]: {name!r} is given twice")

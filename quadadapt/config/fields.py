@@ -495,6 +495,8 @@ def render(exc: ValidationError, root: Any) -> str:
         message = f"expected {ctx.get('max_length', ctx.get('min_length'))} items or fewer" if kind == "too_long" else "too few items"
     else:  # pydantic's own words; they do not echo the input
         message = str(err.get("msg", kind))
+        if kind == "value_error":  # a validator's ValueError: its own words, without pydantic's label
+            message = message.removeprefix("Value error, ")
     path = "".join(parts)
     text = f"{path}: {message}" if path else message
     text = " ".join(text.split("\n"))

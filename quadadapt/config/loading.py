@@ -29,6 +29,19 @@ class _Refused(yaml.YAMLError):
         self.problem, self.problem_mark = problem, mark
 
 
+def _check_number_form(text: str, node: Node) -> None:
+    """YAML 1.1 (PyYAML) reads ``010`` as octal 8 and ``1:30`` as base-60 90: a value that looks
+    decimal would silently change (``duration_s: 010`` flew 8 s). Both forms are refused, with what
+    YAML would make of them; ``0x..`` and ``0o..`` say what they are and stay as YAML reads them."""
+    body = text.replace("_", "").lstrip("+-")
+    if ":" in body:
+        raise _Refused(f"{text!r} is a base-60 number in YAML 1.1 (1:30 means 90); write the plain number",
+                       node.start_mark)
+    if len(body) > 1 and body[0] == "0" and body.isdigit():
+        raise _Refused(f"{text!r} has a leading zero, which YAML 1.1 reads as an octal number; write it without",
+                       node.start_mark)
+
+
 class BoundedSafeLoader(yaml.SafeLoader):
     """PyYAML's SafeLoader with a depth bound while composing (its composer recurses, so deep
     nesting would otherwise end in RecursionError), a bound on the expanded node count checked
@@ -54,6 +67,14 @@ class BoundedSafeLoader(yaml.SafeLoader):
     def construct_document(self, node: Node) -> Any:
         _check_expanded_size(node)
         return super().construct_document(node)
+
+    def construct_yaml_int(self, node: Node) -> Any:
+        _check_number_form(self.construct_scalar(node), node)
+        return super().construct_yaml_int(node)
+
+    def construct_yaml_float(self, node: Node) -> Any:
+        _check_number_form(self.construct_scalar(node), node)
+        return super().construct_yaml_float(node)
 
     def construct_mapping(self, node: MappingNode, deep: bool = False) -> Any:
         seen: set = set()
@@ -146,6 +167,10 @@ def decode(data: bytes, prefix: str = "") -> str:
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{prefix}is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start})") from None
     return text[1:] if text.startswith("\ufeff") else text
+
+
+BoundedSafeLoader.add_constructor("tag:yaml.org,2002:int", BoundedSafeLoader.construct_yaml_int)
+BoundedSafeLoader.add_constructor("tag:yaml.org,2002:float", BoundedSafeLoader.construct_yaml_float)
 
 
 def parse_yaml(text: str, prefix: str = "") -> Any:

@@ -872,6 +872,9 @@ class Scenario(_Record):
             return ("simulation.control_rate_hz",
                     f"the control period {self.control_dt_s:.6g} s must be a whole number of physics steps "
                     f"of {sim.timestep_s:.6g} s")
+        if round(sim.duration_s / self.control_dt_s) < 1:
+            return ("simulation.duration_s", f"{sim.duration_s:g} s is shorter than one control period "
+                                             f"({self.control_dt_s:.6g} s): nothing would fly")
         log_ratio = sim.control_rate_hz / self.logging.rate_hz
         if self.logging.rate_hz > sim.control_rate_hz or abs(log_ratio - round(log_ratio)) > 1e-9:
             return ("logging.rate_hz", f"must divide the control rate {sim.control_rate_hz:g} Hz, got {self.logging.rate_hz:g}")
@@ -992,6 +995,11 @@ class Scenario(_Record):
     def stability_warnings(self) -> list[str]:
         """Conditions that are legal but likely to go wrong."""
         warnings = []
+        periods = self.simulation.duration_s / self.control_dt_s
+        if abs(periods - round(periods)) > 1e-6 * max(1.0, periods):
+            warnings.append(f"simulation.duration_s: {self.simulation.duration_s:g} s is not a whole number of control "
+                            f"periods ({self.control_dt_s:.6g} s); the flight ends at "
+                            f"{round(periods) * self.control_dt_s:.6g} s")
         if self.controller.projection.enabled:
             nominal = self.nominal()
             true_diag = np.diag(self.perturbation().inertia_tensor(nominal))
