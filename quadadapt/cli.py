@@ -649,9 +649,12 @@ def _on_sigterm(signum, frame) -> None:
     from quadadapt.errors import Interrupted
     from quadadapt.estimators.guard import note_signal
 
+    from quadadapt.estimators.guard import dropped_here
+
     exc = Interrupted("SIGTERM", EXIT_SIGTERM)
     note_signal(exc)  # raised again by the flight's loop if it is lost here
-    raise exc
+    if not dropped_here(frame):
+        raise exc
 
 
 def _quiet_stdout() -> None:

@@ -39,11 +39,11 @@ def test_realism_defaults_are_none_and_identity():
 
 def test_realism_schema_errors_name_the_field():
     with pytest.raises(ScenarioError, match=r"events\[0\]\.type: a gyro bias step needs"):
-        _scenario(events=[{"type": "gyro_bias_step", "t_s": 0.1}])
+        _scenario(events=[{"type": "gyro_bias_step", "t_s": 0.1, "bias_rad_s": [0.01, 0, 0]}])
     with pytest.raises(ScenarioError, match=r"events\[1\]\.t_s: events must be in time order"):
-        _scenario(events=[{"type": "rotor_loss", "t_s": 0.3}, {"type": "rotor_loss", "t_s": 0.1}])
+        _scenario(events=[{"type": "rotor_loss", "t_s": 0.3, "rotor": "rotor1", "fraction": 0.2}, {"type": "rotor_loss", "t_s": 0.1, "rotor": "rotor1", "fraction": 0.2}])
     with pytest.raises(ScenarioError, match=r"events\[0\]\.rotor"):
-        _scenario(events=[{"type": "rotor_loss", "t_s": 0.3, "rotor": "rotor5"}])
+        _scenario(events=[{"type": "rotor_loss", "t_s": 0.3, "rotor": "rotor5", "fraction": 0.2}])
     with pytest.raises(ScenarioError, match=r"sensors\.gyro\.noise_densty_rad_s_sqrt_hz: unknown key"):
         _scenario(sensors={"type": "realistic", "gyro": {"noise_densty_rad_s_sqrt_hz": 1}})
 
@@ -267,7 +267,7 @@ def test_a_batch_with_realism_gives_what_single_flights_give():
     flights = [
         _scenario(seed=1, wind={"constant_m_s": [1, 0, 0], "dryden": {}}, events=[dict(PAYLOAD, action="attach")], **base),
         _scenario(seed=2, wind={"gusts": [{"amplitude_m_s": 2.0, "start_s": 0.1}]},
-                  events=[{"type": "rotor_loss", "t_s": 0.2, "rotor": "rotor2"},
+                  events=[{"type": "rotor_loss", "t_s": 0.2, "rotor": "rotor2", "fraction": 0.2},
                           {"type": "inertia_step", "t_s": 0.45, "inertia_scale": [1.1, 1, 1]}], **base),
         _scenario(seed=3, **base),
     ]

@@ -134,6 +134,37 @@ def test_a_signal_python_dropped_still_stops_the_flight(kind, lost):
     assert later.run().interrupted is None
 
 
+def test_a_ctrl_c_inside_a_destructor_is_deferred_not_raised():
+    """Where Python would drop the handler's exception (a __del__, llvmlite's callbacks) the
+    handler only notes the signal; everywhere else it raises at once."""
+    import gc
+
+    from quadadapt.estimators import guard
+
+    seen = []
+
+    class Dying:
+        def __del__(self):
+            seen.append(guard.dropped_here(sys._getframe()))
+
+    Dying()
+    gc.collect()
+    assert seen == [True] and guard.dropped_here(sys._getframe()) is False
+    before = guard.signal_count()
+
+    class Interrupting:
+        def __del__(self):
+            guard._on_sigint(signal.SIGINT, sys._getframe())  # returns: noted, not raised
+
+    Interrupting()
+    gc.collect()
+    assert guard.signal_count() == before + 1
+    with pytest.raises(KeyboardInterrupt):
+        guard.raise_lost_signal(before)
+    with pytest.raises(KeyboardInterrupt):
+        guard._on_sigint(signal.SIGINT, sys._getframe())
+
+
 def test_out_that_is_a_file_is_refused_before_flying(tmp_path):
     target = tmp_path / "taken"
     target.write_text("not a folder")

@@ -87,7 +87,7 @@ def test_build_picks_the_control_role_by_the_rule_not_by_a_name():
 
 
 # ---------------------------------------------------------------------------- events against the vehicle
-PAYLOAD = {"type": "payload", "t_s": 0.1, "mass_kg": 0.1}
+PAYLOAD = {"type": "payload", "t_s": 0.1, "action": "drop", "mass_kg": 0.1}
 
 
 @pytest.mark.parametrize("events,fragment", [
@@ -101,9 +101,12 @@ PAYLOAD = {"type": "payload", "t_s": 0.1, "mass_kg": 0.1}
      "events[1]: the payload drop at t = 0.2 s leaves no rigid body"),
     ([{**PAYLOAD, "action": "attach", "mass_kg": 1000.0}, {**PAYLOAD, "t_s": 0.2, "action": "attach", "mass_kg": 1.0}],
      "above the 1000 kg a vehicle may have"),
-    ([{"type": "rotor_loss", "t_s": 0.1, "rotor": "rotor5"}], "events[0].rotor: must be one of"),
-    ([{"type": "rotor_loss", "t_s": 0.1, "fraction": 1.5}], "events[0].fraction: must be <= 1"),
-    ([{"type": "rotor_loss", "t_s": 0.3}], "events[0].t_s: 0.3 s is not inside the flight"),
+    ([{"type": "rotor_loss", "t_s": 0.1, "rotor": "rotor5", "fraction": 0.2}], "events[0].rotor: must be one of"),
+    ([{"type": "rotor_loss", "t_s": 0.1, "rotor": "rotor1", "fraction": 1.5}], "events[0].fraction: must be <= 1"),
+    ([{"type": "rotor_loss", "t_s": 0.3, "rotor": "rotor1", "fraction": 0.2}], "events[0].t_s: 0.3 s is not inside the flight"),
+    ([{"type": "payload", "t_s": 0.1}], "events[0].action: missing: a payload event states its t_s, action, mass_kg (none is assumed)"),
+    ([{"type": "rotor_loss", "t_s": 0.1, "rotor": "rotor1"}], "events[0].fraction: missing"),
+    ([{"type": "inertia_step", "inertia_scale": [1, 1, 1.2]}], "events[0].t_s: missing"),
 ])
 def test_events_that_leave_no_flyable_vehicle_are_refused_before_flying(events, fragment, tmp_path, capsys):
     _refused(_short(events=events), fragment, tmp_path, capsys)
@@ -227,7 +230,7 @@ def test_the_log_columns_are_the_recorders(tmp_path):
     """The size the bound is computed from is the log a flight writes (realism included)."""
     raw = _short(sensors={"type": "realistic"}, wind={"constant_m_s": [1.0, 0.0, 0.0]}, actuation={"delay_periods": 2},
                  estimators=[{"type": "rls", "name": "a"}, {"type": "drem", "name": "b"}],
-                 events=[{"type": "rotor_loss", "t_s": 0.1}])
+                 events=[{"type": "rotor_loss", "t_s": 0.1, "rotor": "rotor1", "fraction": 0.2}])
     scenario = parse_scenario(raw)
     run_scenario(scenario, tmp_path / "run")
     with np.load(tmp_path / "run" / "flight.npz") as log:
@@ -273,7 +276,7 @@ SWEEPS = {
     "used_by_key_presence": B + "grid: {trajectory.type: [lissajous, hover]}\n",
     "whole_section": B + "grid: {vehicle.perturbation: [{inertia_scale: 1.2}, {mass_scale: 0.5}]}\n",
     "unknown_key": B + "grid: {controller.alpah: [1.0]}\n",
-    "events_per_flight": B + "grid: {events: [[], [{type: rotor_loss, t_s: 1.0}], [{type: payload, t_s: 1.0, mass_kg: 5.0}]]}\n",
+    "events_per_flight": B + "grid: {events: [[], [{type: rotor_loss, t_s: 1.0, rotor: rotor1, fraction: 0.2}], [{type: payload, t_s: 1.0, action: drop, mass_kg: 5.0}]]}\n",
     "chunk_log": B + "overrides: {simulation: {duration_s: 30}, logging: {rate_hz: 1000}}\nchunk_size: 100000\n"
                      "random: {count: 1000, vary: {seed: {integers: {low: 0, high: 10}}}}\n",
 }
@@ -296,7 +299,7 @@ def test_a_chunk_whose_log_exceeds_the_bound_is_refused(tmp_path):
 
 def test_an_event_in_the_unflown_end_of_the_duration_is_refused(tmp_path, capsys):
     """0.3004 s at 1 kHz flies 300 periods (0.3 s): an event at 0.3002 s would never happen."""
-    raw = _short(simulation={**IDENTIFY["simulation"], "duration_s": 0.3004}, events=[{"type": "rotor_loss", "t_s": 0.3002}])
+    raw = _short(simulation={**IDENTIFY["simulation"], "duration_s": 0.3004}, events=[{"type": "rotor_loss", "t_s": 0.3002, "rotor": "rotor1", "fraction": 0.2}])
     _refused(raw, "events[0].t_s: 0.3002 s is after the last control period the flight flies", tmp_path, capsys)
     raw["events"][0]["t_s"] = 0.2999
     summary = run_scenario(parse_scenario(raw), tmp_path / "run")

@@ -191,12 +191,32 @@ class WindSection(_Record):
 TIME = dict(ge=0, le=1e5)
 
 
+class _Event(_Record):
+    """An event's own words are required in a scenario (its time and what happens): a payload
+    event with nothing but its type used to drop 0.1 kg at 1 s, a default nobody chose. The
+    dataclass defaults stay for events built in Python."""
+
+    REQUIRED: ClassVar[tuple[str, ...]] = ("t_s",)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _given(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            missing = [k for k in cls.REQUIRED if k not in data]
+            if missing:
+                raise fail(f"missing: a {cls.__dataclass_fields__['type'].default} event states its "
+                           f"{', '.join(cls.REQUIRED)} (none is assumed)", missing[0])
+        return data
+
+
 @record
-class PayloadEvent(_Record):
+class PayloadEvent(_Event):
     """A payload attached (``attach``) to or dropped (``drop``) from the vehicle: a rigid body
     of ``mass_kg`` with its own inertia (about its CoM, body axes) at ``com_m`` (body frame).
     A drop removes a payload the true vehicle carries from the start (the scenario's vehicle
     includes it)."""
+
+    REQUIRED: ClassVar[tuple[str, ...]] = ("t_s", "action", "mass_kg")
 
     type: Literal["payload"] = "payload"
     t_s: Num(**TIME) = 1.0
@@ -216,8 +236,10 @@ class PayloadEvent(_Record):
 
 
 @record
-class InertiaStepEvent(_Record):
+class InertiaStepEvent(_Event):
     """The vehicle's principal moments multiplied by ``inertia_scale`` (mass and CoM unchanged)."""
+
+    REQUIRED: ClassVar[tuple[str, ...]] = ("t_s", "inertia_scale")
 
     type: Literal["inertia_step"] = "inertia_step"
     t_s: Num(**TIME) = 1.0
@@ -225,9 +247,11 @@ class InertiaStepEvent(_Record):
 
 
 @record
-class RotorLossEvent(_Record):
+class RotorLossEvent(_Event):
     """Rotor ``rotor`` loses ``fraction`` of its thrust (and of its reaction torque): the actuator's
     gain is scaled by 1 − fraction."""
+
+    REQUIRED: ClassVar[tuple[str, ...]] = ("t_s", "rotor", "fraction")
 
     type: Literal["rotor_loss"] = "rotor_loss"
     t_s: Num(**TIME) = 1.0
@@ -236,8 +260,10 @@ class RotorLossEvent(_Record):
 
 
 @record
-class GyroBiasStepEvent(_Record):
+class GyroBiasStepEvent(_Event):
     """The gyro's bias jumps by ``bias_rad_s`` (needs ``sensors: {type: realistic}`` with the gyro on)."""
+
+    REQUIRED: ClassVar[tuple[str, ...]] = ("t_s", "bias_rad_s")
 
     type: Literal["gyro_bias_step"] = "gyro_bias_step"
     t_s: Num(**TIME) = 1.0

@@ -86,7 +86,21 @@ _signals = {"count": 0, "last": None}  # every stopping signal (SIGINT, SIGTERM)
 def _on_sigint(signum: int, frame: Any) -> None:
     _sigint["count"] += 1
     note_signal(KeyboardInterrupt())
+    if dropped_here(frame):
+        return  # raising would print "Exception ignored ..." and lose it: the flight's loop raises it
     raise KeyboardInterrupt
+
+
+def dropped_here(frame: Any, depth: int = 8) -> bool:
+    """Whether an exception raised by a signal handler at ``frame`` would be dropped by Python: the
+    handler runs inside a ``__del__`` or one of llvmlite's ctypes callbacks (numba loading its
+    cache), where Python prints "Exception ignored ..." instead of raising."""
+    while frame is not None and depth > 0:
+        code = frame.f_code
+        if code.co_name == "__del__" or "llvmlite" in code.co_filename:
+            return True
+        frame, depth = frame.f_back, depth - 1
+    return False
 
 
 def note_signal(exc: BaseException) -> None:
