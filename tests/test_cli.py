@@ -173,3 +173,37 @@ def test_a_suites_misspelt_estimator_type_is_named_not_its_control_role(tmp_path
     assert main(["benchmark", str(suite), "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err
     assert "estimators[0].type" in err and "did you mean 'rls'?" in err and "control_role" not in err, err
+
+
+_MY_EST = '''
+from quadadapt.estimators.base import Estimator
+
+
+class Fixed(Estimator):
+    """Answers the inertia it was reset with."""
+    def reset(self, w1_0, inertia_0_kg_m2):
+        self._w1, self._i = tuple(w1_0), tuple(inertia_0_kg_m2)
+    def update(self, sig, dt_s):
+        pass
+    @property
+    def w1(self):
+        return self._w1
+    @property
+    def inertia_kg_m2(self):
+        return self._i
+'''
+
+
+def test_a_custom_estimators_file_is_found_beside_its_scenario(tmp_path, monkeypatch, capsys):
+    """class_path: my est.py:Fixed is taken from the scenario file's folder (it used to fly only
+    from that folder as the working one), and a folder with a colon in its name is a path."""
+    for folder in (tmp_path / "proj", tmp_path / "c:olon"):
+        folder.mkdir()
+        (folder / "my est.py").write_text(_MY_EST)
+        path = folder / "s.yaml"
+        cp = "my est.py:Fixed" if folder.name == "proj" else f"{folder / 'my est.py'}:Fixed"
+        path.write_text(_FLY + f"estimators: [{{type: custom, name: mine, class_path: '{cp}'}}]\n")
+        elsewhere = tmp_path / "elsewhere"
+        elsewhere.mkdir(exist_ok=True)
+        monkeypatch.chdir(elsewhere)
+        assert main(["run", str(path), "--out", str(tmp_path / f"run-{folder.name.replace(':', '')}")]) == 0, capsys.readouterr().err

@@ -248,6 +248,11 @@ class RotorsSection(_Record):
     def _lag(self) -> RotorsSection:
         if 0 < self.tau_m_s < 1e-6:  # below any physics step: a stiff filter, not a motor
             raise fail(f"must be 0 (no lag) or at least 1e-06 s, got {self.tau_m_s!r}", "tau_m_s")
+        default_ttw = declared(RotorParams, "thrust_to_weight")
+        if self.f_max_n is not None and self.thrust_to_weight != default_ttw:
+            # f_max_n wins in the plant (RotorParams): the other would be kept in scenario.yaml unused.
+            raise fail("not used when f_max_n is given (the rotor limit is f_max_n); give one of them",
+                       "thrust_to_weight")
         return self
 
 
@@ -618,9 +623,30 @@ class DREMEstimatorSection(_RegressionOptions):
 
 
 def _class_path(value: Any) -> Any:
-    if not isinstance(value, str) or value.count(":") != 1 or not all(part.strip() for part in value.split(":")):
+    module, _, cls = value.rpartition(":") if isinstance(value, str) else ("", "", "")
+    # A file path may hold colons of its own (the class name is after the last one); a dotted module may not.
+    if not (module.strip() and cls.strip()) or (":" in module and not module.endswith(".py")):
         raise fail(f"expected module:Class (a dotted module or a .py file, a colon, the class name), got {short(value)}")
     return value
+
+
+def _class_paths_from(raw: dict, folder: Path) -> dict:
+    """``raw`` with each custom estimator's relative ``file.py:Class`` path taken from ``folder``
+    (the scenario file's) where the file is there: a scenario then flies from any working folder.
+    A path that exists only from the working folder keeps that meaning (as before)."""
+    entries = raw.get("estimators")
+    if not isinstance(entries, list):
+        return raw
+    out = []
+    for e in entries:
+        if isinstance(e, dict) and e.get("type") == "custom" and isinstance(e.get("class_path"), str):
+            module, sep, cls = e["class_path"].rpartition(":")
+            if sep and module.endswith(".py") and not Path(module).is_absolute():
+                beside = folder / module
+                if beside.is_file() and not Path(module).is_file():
+                    e = {**e, "class_path": f"{beside.resolve()}:{cls}"}
+        out.append(e)
+    return {**raw, "estimators": out}
 
 
 @record
@@ -1065,6 +1091,8 @@ def load_scenario(path: str | Path) -> Scenario:
     named_by_file = isinstance(raw, dict) and "name" not in raw
     if named_by_file:
         raw = {"name": path.stem, **raw}
+    if isinstance(raw, dict):
+        raw = _class_paths_from(raw, path.parent)
     try:
         return parse_scenario(raw, source=str(path))
     except ScenarioError as exc:

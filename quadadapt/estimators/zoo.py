@@ -37,7 +37,8 @@ def make_estimator(type_name: str, **params: Any) -> Estimator:
 
 def load_estimator_class(class_path: str, label: str | None = None) -> type:
     """The class named by ``package.module:Class`` (imported) or ``path/to/file.py:Class`` (loaded
-    from that file; a relative path is taken from the working directory). It must implement the
+    from that file; a relative path is taken from the working directory, and a scenario file's own
+    relative paths from its folder: config/schema.load_scenario). It must implement the
     :class:`~quadadapt.estimators.base.Estimator` interface (reset, update, w1, inertia_kg_m2).
 
     Whatever the module raises at import (``SystemExit`` and a self-raised ``KeyboardInterrupt``
