@@ -207,3 +207,17 @@ def test_a_custom_estimators_file_is_found_beside_its_scenario(tmp_path, monkeyp
         elsewhere.mkdir(exist_ok=True)
         monkeypatch.chdir(elsewhere)
         assert main(["run", str(path), "--out", str(tmp_path / f"run-{folder.name.replace(':', '')}")]) == 0, capsys.readouterr().err
+
+
+def test_an_estimate_no_rigid_body_has_is_said(tmp_path, capsys):
+    """A user's estimator ending with a moment <= 0 (or the triangle inequality broken) still
+    ends its flight, but the summary says so (it used to pass without a word)."""
+    (tmp_path / "neg.py").write_text(_MY_EST.replace("return self._i", "return (-1.0, 2e-3, 3e-3)"))
+    path = tmp_path / "s.yaml"
+    path.write_text(_FLY + "estimators: [{type: custom, name: mine, class_path: 'neg.py:Fixed'}]\n")
+    main(["run", str(path), "--out", str(tmp_path / "run")])
+    out = capsys.readouterr().out
+    assert "estimator mine (shadow) ends with an inertia that no rigid body has: a moment <= 0" in out
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["estimators"]["mine"]["not_physical"].startswith("a moment <= 0")
+    assert "not_physical" not in summary["estimators"]["paper"]  # the control role's law, physical

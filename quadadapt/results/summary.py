@@ -68,6 +68,21 @@ def _estimator_expectations(scenario: Scenario, estimators: dict[str, Any], dive
     return out
 
 
+def _not_physical(final: Any) -> str | None:
+    """Why a finite final estimate (Ix, Iy, Iz) is no rigid body's (a moment <= 0, or the triangle
+    inequality broken), or None; a non-finite one is the guard's to report."""
+    if final is None or any(v is None for v in final):
+        return None
+    ix, iy, iz = (float(v) for v in final)
+    if not all(math.isfinite(v) for v in (ix, iy, iz)):
+        return None
+    if min(ix, iy, iz) <= 0:
+        return f"a moment <= 0 ({ix:.4g}, {iy:.4g}, {iz:.4g} kg·m²)"
+    if ix + iy < iz or iy + iz < ix or iz + ix < iy:
+        return f"the triangle inequality broken ({ix:.4g}, {iy:.4g}, {iz:.4g} kg·m²)"
+    return None
+
+
 def estimator_summaries(result: FlightResult, true_diag: np.ndarray, true_com_m: np.ndarray | None = None
                         ) -> dict[str, Any]:
     """Per estimator (control role and shadows): final estimate, error, time to stay within 2 %,
@@ -192,6 +207,11 @@ def _build_summary(result: FlightResult) -> dict[str, Any]:
         at = f"t = {f['at_s']:.4f} s" if f.get("at_s") is not None else "the end"
         warnings.append(f"estimator {name} ({estimators[name]['role']}) failed at {at}: {f['reason']}; "
                         "its estimates are null from then on")
+    for name, e in estimators.items():
+        why = _not_physical(e.get("final_kg_m2"))
+        if why is not None and "failed" not in e:
+            e["not_physical"] = why
+            warnings.append(f"estimator {name} ({e['role']}) ends with an inertia that no rigid body has: {why}")
     expectations = evaluate_expectations(scenario, metrics, diverged)
     expectations += _estimator_expectations(scenario, estimators, diverged)
     # A failed shadow never touches the flight, but its run is not a clean one: it fails the
