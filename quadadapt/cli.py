@@ -280,6 +280,10 @@ def _cmd_video(args: argparse.Namespace) -> int:
     from quadadapt.results.replay import render_video
 
     out = Path(args.out) if args.out else Path(args.run) / "flight.mp4"
+    if not args.out:  # the default target, inside the run folder: never over a file that is not ours
+        from quadadapt.results.outputs import check_own_file
+
+        check_own_file(out, "video")
     bar = None
 
     def progress(k: int, n: int) -> None:

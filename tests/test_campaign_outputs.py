@@ -291,11 +291,17 @@ def test_a_benchmark_rerun_replaces_the_earlier_folder_whole(inputs, tmp_path, c
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_an_old_folder_without_the_marker_is_recognised_by_its_entries(kind, inputs, tmp_path, capsys):
+    """An older version's marker (no file list) is recognised by the folder's entries; a folder
+    with no marker at all is not ours, whatever its entries are called."""
     out = tmp_path / "old"
     assert main(_command(kind, inputs, str(out))) == 0
-    (out / MARKER).unlink()  # as written before markers existed
+    (out / MARKER).write_text('{"kind": "%s"}\n' % kind)  # as an older version wrote it
+    for flight in (out / "flights").iterdir():
+        (flight / MARKER).write_text('{"kind": "run"}\n')
     assert main(_command(kind, inputs, str(out))) == 0
     assert folder_kind(out) == kind
+    (out / MARKER).unlink()
+    assert main(_command(kind, inputs, str(out))) == 2 and (out / "flights").is_dir()
 
 
 @pytest.mark.parametrize("kind", KINDS)

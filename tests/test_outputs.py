@@ -82,15 +82,55 @@ def test_a_run_folder_and_an_empty_folder_are_replaced(tmp_path, capsys):
     assert (target / "summary.json").read_text() == "{}" and first
 
 
-def test_a_run_folder_written_before_the_marker_is_recognised(tmp_path, capsys):
+def test_a_folder_without_a_marker_is_never_ours_and_an_old_marker_goes_by_names(tmp_path, capsys):
+    """Names alone do not make a folder ours: a folder of the user's holding only files named like
+    a run's (their own flight.csv) is refused, byte for byte (found by a fuzz pass: it was
+    replaced). A marker written before manifests existed (no file list) is recognised by its
+    entries' names, as before."""
     target = tmp_path / "old-run"
     assert _fly(tmp_path, str(target), capsys)[0] == 0
     (target / MARKER).unlink()
-    assert _fly(tmp_path, str(target), capsys)[0] == 0
-    (target / MARKER).unlink()
+    before = _tree(target)
+    code, err = _fly(tmp_path, str(target), capsys)
+    assert code == 2 and "quadadapt did not write" in err and _tree(target) == before
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "flight.csv").write_text("my real flight log")
+    assert _fly(tmp_path, str(mine), capsys)[0] == 2 and (mine / "flight.csv").read_text() == "my real flight log"
+    (target / MARKER).write_text('{"kind": "run", "writer": "quadadapt 0.0.9"}\n')  # an older version's marker
+    assert _fly(tmp_path, str(target), capsys)[0] == 0 and folder_kind(target) == "run"
+    (target / MARKER).write_text('{"kind": "run"}\n')
     (target / "my-notes.md").write_text("mine")  # a user's file in an old run folder: no longer ours alone
     code, err = _fly(tmp_path, str(target), capsys)
     assert code == 2 and (target / "my-notes.md").read_text() == "mine"
+
+
+def test_an_unfinished_write_stops_a_replace_and_is_kept(tmp_path, capsys):
+    """A hidden .NAME.partial-N entry inside a run folder may be a killed write of ours or a
+    file of the user's of that shape: either way the rerun is refused and it is kept (it used to
+    be deleted with the folder)."""
+    target = tmp_path / "run"
+    assert _fly(tmp_path, str(target), capsys)[0] == 0
+    (target / ".notes.partial-123").write_text("my notes")
+    code, err = _fly(tmp_path, str(target), capsys)
+    assert code == 2 and ".notes.partial-123" in err and (target / ".notes.partial-123").read_text() == "my notes"
+
+
+def test_a_default_export_never_overwrites_a_file_that_is_not_ours(tmp_path, capsys):
+    """export RUN writes RUN/flight.csv: over its own earlier export, yes; over a hand-corrected
+    one or a user's own file of that name, no (one line, exit 2, the file kept)."""
+    target = tmp_path / "run"
+    (tmp_path / "s.yaml").write_text(SHORT.replace("duration_s: 0.01", "duration_s: 0.05"))
+    assert _fly(tmp_path, str(target), capsys)[0] == 0
+    assert main(["export", str(target)]) == 0 and main(["export", str(target)]) == 0
+    with open(target / "flight.csv", "a") as f:
+        f.write("hand corrected\n")
+    before = (target / "flight.csv").read_text()
+    capsys.readouterr()
+    assert main(["export", str(target)]) == 2
+    assert "is not the file quadadapt wrote there" in capsys.readouterr().err
+    assert (target / "flight.csv").read_text() == before
+    assert main(["export", str(target), "--out", str(tmp_path / "elsewhere.csv")]) == 0  # an explicit --out: as asked
 
 
 def test_a_folder_of_another_kind_is_refused(tmp_path):
@@ -158,7 +198,9 @@ def test_any_folder_is_either_recognised_or_left_byte_for_byte(tmp_path_factory,
         accepted = False
         assert "\n" not in str(exc)
     ours = all(n in _OWN or (n == "figures" and own_figure) for n in names)
-    assert accepted == (ours and marker_kind != "sweep")
+    # a folder without a marker is never ours (only an empty one is taken); a marker without a
+    # file list (an older version's) goes by the names
+    assert accepted == ((not names and marker_kind is None) or (ours and marker_kind == "run"))
     assert _tree(root) == before
 
 

@@ -500,8 +500,11 @@ def test_figures_replace_their_own_folder_and_mark_it(base_run, tmp_path, capsys
     folder = _copy(base_run, tmp_path)
     old = folder / "figures"
     old.mkdir()
-    (old / "fig3_position.png").write_bytes(b"an old figure")  # written before markers existed
+    (old / "fig3_position.png").write_bytes(b"an old figure")
     (old / "figures.json").write_text("{}")
+    code, _, err = _run(["figures", str(folder), "--dpi", "10"], capsys)  # no marker: the user's folder
+    assert code == 2 and (old / "fig3_position.png").read_bytes() == b"an old figure"
+    (old / MARKER).write_text('{"kind": "figures"}\n')  # written by an older version (no file list)
     code, _, err = _run(["figures", str(folder), "--dpi", "10"], capsys)
     assert code == 0 and err == ""
     assert folder_kind(old) == "figures" and (old / MARKER).is_file()

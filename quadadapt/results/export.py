@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from quadadapt.errors import QuadadaptError
-from quadadapt.results.outputs import atomic_path, check_file_target
+from quadadapt.results.outputs import atomic_path, check_file_target, check_own_file
 from quadadapt.results.run_folder import load_log
 
 SUFFIXES = {
@@ -63,6 +63,8 @@ def export_log(run_dir: str | Path, fmt: str = "csv", out: str | Path | None = N
         raise QuadadaptError(f"export: unknown format {fmt!r} (csv or parquet)")
     run = Path(run_dir)
     path = check_file_target(out if out else run / f"flight.{fmt}", (f".{fmt}",), "--out" if out else "export")
+    if not out:  # the default target, inside the run folder: never over a file that is not ours
+        check_own_file(path, "export")
     if fmt == "parquet":
         try:
             import pyarrow as pa

@@ -11,9 +11,9 @@ existing folder only when that folder
   unchanged (same size and modification time), and the marked folders under it, each by the
   same rule: a file a user added, whatever its name, or a file of ours the user edited, keeps
   the folder from being replaced; or
-- was written before the manifest existed (a marker without one, or none) and holds nothing but
-  that kind's own entries by name (:data:`KNOWN_ENTRIES`, down into its ``flights/`` and
-  ``figures/``),
+- carries the marker of the same kind written before manifests existed (no ``files`` in it) and
+  holds nothing but that kind's own entries by name (:data:`KNOWN_ENTRIES`, down into its
+  ``flights/`` and ``figures/``); a folder without a marker is never ours, whatever it holds,
 
 and is neither the working folder nor one of its parents. Anything else (``.``, ``..``, a
 folder holding a user's file, a file) is refused with one line before any work starts, so no
@@ -78,15 +78,6 @@ _NESTED = {("run", "figures"): "figures", ("benchmark", "figures"): "figures"}
 _NESTED_IN_FLIGHTS = ("sweep", "benchmark")
 
 
-def _partial_leftover(entry: Path) -> bool:
-    """What an interrupted quadadapt write leaves: a hidden ``.NAME.partial-PID`` folder (a staged
-    folder) or file (an atomic write), exactly that pattern."""
-    name = entry.name
-    head, sep, pid = name.partition(".partial-")
-    pid = pid.split(".", 1)[0]
-    return name.startswith(".") and bool(sep) and len(head) > 1 and pid.isdigit()
-
-
 def _unrecorded(folder: Path, kind: str, files: dict, rel: str = "") -> str | None:
     """The first entry under ``folder/rel`` that its manifest ``files`` does not account for
     (relative path), or None: every file listed with the same stamp, every marked folder under
@@ -103,13 +94,9 @@ def _unrecorded(folder: Path, kind: str, files: dict, rel: str = "") -> str | No
                 if expect is None or folder_kind(entry) != expect or not _only_own(entry, expect):
                     return name
                 continue
-            if _partial_leftover(entry):
-                continue
             inner = _unrecorded(folder, kind, files, name)
             if inner is not None:
                 return inner
-            continue
-        if _partial_leftover(entry):
             continue
         stamp = files.get(name)
         if not (isinstance(stamp, list) and stamp == _stamp(entry)):
@@ -131,7 +118,9 @@ def _foreign_entry(folder: Path, kind: str) -> str | None:
     """The first entry of ``folder`` that keeps it from being quadadapt's own ``kind`` folder
     ("" where the folder itself cannot be read or is another kind), or None."""
     data = _read_marker(folder)
-    if data is not None and data.get("kind") == kind and isinstance(data.get("files"), dict):
+    if data is None or data.get("kind") != kind:
+        return ""  # no marker (or another kind's): names alone do not make a folder ours
+    if isinstance(data.get("files"), dict):
         if _listing(folder) is None:
             return ""
         return _unrecorded(folder, kind, data["files"])
@@ -148,19 +137,21 @@ def _only_own_by_name(folder: Path, kind: str) -> bool:
         name = entry.name
         if entry.is_symlink():
             return False
-        if name == MARKER or _partial_leftover(entry):
-            continue  # the marker, and what an interrupted quadadapt write left behind
+        if name == MARKER:
+            continue
         if kind == "figures":
             if not (entry.is_file() and (name in known or (name.startswith(_FIGURE_PREFIXES) and name.endswith(_FIGURE_SUFFIXES)))):
                 return False
             continue
+        # Inside an older version's marked folder, its subfolders go by the same rule: a marked
+        # one by its own marker, an unmarked one (older still) by its names.
         if name == "figures" and kind in ("run", "benchmark"):
-            if not (entry.is_dir() and _only_own(entry, "figures")):
+            if not (entry.is_dir() and _nested_own(entry, "figures")):
                 return False
             continue
         if name == "flights" and kind in ("sweep", "benchmark"):
             flights = _listing(entry) if entry.is_dir() else None
-            if flights is None or not all(f.is_dir() and not f.is_symlink() and _only_own(f, "run") for f in flights):
+            if flights is None or not all(f.is_dir() and not f.is_symlink() and _nested_own(f, "run") for f in flights):
                 return False
             continue
         if name not in known or entry.is_dir() != (name in _FOLDER_ENTRIES):
@@ -169,6 +160,11 @@ def _only_own_by_name(folder: Path, kind: str) -> bool:
 
 
 _FOLDER_ENTRIES = frozenset({"figures", "flights"})
+
+
+def _nested_own(folder: Path, kind: str) -> bool:
+    """A subfolder of an older version's folder: by its marker where it has one, else by names."""
+    return _only_own(folder, kind) if (folder / MARKER).exists() else _only_own_by_name(folder, kind)
 
 
 def _listing(folder: Path) -> list[Path] | None:
@@ -461,6 +457,22 @@ def check_file_target(out: str | Path, suffixes: Iterable[str], flag: str = "--o
         probe_dir = probe_dir.parent
     if not os.access(probe_dir, os.W_OK | os.X_OK):
         raise OutputError(f"{flag} {out}: cannot write in {probe_dir} (permission denied)")
+    return path
+
+
+def check_own_file(path: str | Path, flag: str) -> Path:
+    """Check that ``path``, a default target inside a folder quadadapt wrote (``export``'s
+    RUN/flight.csv, ``video``'s RUN/flight.mp4), is new or the very file quadadapt wrote there
+    (listed in the folder's manifest, unchanged): a hand-corrected export or a user's own file of
+    that name is refused in one line, not overwritten. Returns the path."""
+    path = Path(path)
+    if not path.exists() and not path.is_symlink():
+        return path
+    data = _read_marker(path.parent)
+    files = data.get("files") if data is not None else None
+    if not (isinstance(files, dict) and files.get(path.name) == _stamp(path)):
+        raise OutputError(f"{flag} {path}: exists and is not the file quadadapt wrote there (a file of yours, or "
+                          f"ours changed since); give --out, or move it away")
     return path
 
 
