@@ -383,19 +383,23 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
             board = run_benchmark(suite, out, client=client, staged=tmp)
     finally:
         discard_folder(tmp)  # nothing left once the folder is in place; a failed start leaves no temporary
+    from quadadapt.results.outputs import committed_path
+
+    went = committed_path(out)  # beside an earlier folder when the figures were interrupted
     for note in board["run"].get("notes", []):
-        print(f"note: {note}; the scores are in {out / 'scoreboard.json'}, .md and .csv", file=sys.stderr)
+        print(f"note: {note}; the scores are in {went / 'scoreboard.json'}, .md and .csv"
+              + (f" (the earlier folder in {out} is kept)" if went != out else ""), file=sys.stderr)
     if board.get("status") == "interrupted":
         print(f"interrupted ({board['run']['interrupted']}) after {board['flights_done']} of {board['flights']} flights; "
               f"what was flown is written to {_where(out)} (scoreboard.json: status interrupted, no scores)", file=sys.stderr)
         return EXIT_SIGTERM if board["run"]["interrupted"] == "SIGTERM" else EXIT_SIGINT
-    print((out / "scoreboard.md").read_text())
+    print((went / "scoreboard.md").read_text())
     r = board["run"]
     steps = [("flying", "flying_wall_time_s"), ("scores", "scoring_wall_time_s"), ("flight folders", "writing_wall_time_s"),
              ("figures", "figures_wall_time_s"), ("report", "report_wall_time_s")]
     spent = ", ".join(f"{label} {r[key]:.1f} s" for label, key in steps if isinstance(r.get(key), (int, float)))
     total = sum(r[key] for key in ("wall_time_s", "figures_wall_time_s", "report_wall_time_s") if isinstance(r.get(key), (int, float)))
-    print(f"{r['flights']} flights in {total:.1f} s wall ({spent}); scoreboard: {out / 'scoreboard.md'}; report: {out / 'report.html'}")
+    print(f"{r['flights']} flights in {total:.1f} s wall ({spent}); scoreboard: {went / 'scoreboard.md'}; report: {went / 'report.html'}")
     if board["run"].get("interrupted"):  # while drawing the figures: the scores are complete
         return EXIT_SIGTERM if board["run"]["interrupted"] == "SIGTERM" else EXIT_SIGINT
     return EXIT_OK

@@ -546,9 +546,12 @@ def test_any_out_is_refused_intact_or_accepted_because_empty_or_ours(inputs, tmp
     captured = capsys.readouterr()
     # Ours: no marker of another kind, and every entry one the command writes, as it writes it
     # (a flights/ or figures/ holding a stray file is not ours, marker or no marker).
-    ours = marker in (kind, None, "garbage") and all(
+    # Without a marker (or with one that cannot be read) a folder is never ours; an older
+    # version's marker (no file list, as generated here) goes by the names.
+    ours = marker == kind and all(
         n in KNOWN_ENTRIES[kind] and n not in ("flights", "figures") and not is_dir for n, is_dir in zip(names, dirs))
-    expect_accepted = form in ("missing", "nested-missing", "empty") or (form == "folder" and ours)
+    empty = not names and marker is None
+    expect_accepted = form in ("missing", "nested-missing", "empty") or (form == "folder" and (ours or empty))
     if expect_accepted:
         assert code == 0, captured.err
         assert folder_kind(out) == kind and (out / "flights").is_dir()

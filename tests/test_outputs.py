@@ -304,3 +304,65 @@ def test_an_interrupted_rerun_goes_beside_the_earlier_run(tmp_path):
             assert '"status": "interrupted"' in (beside[0] / "summary.json").read_text()
         else:
             assert beside == [] and '"status": "interrupted"' in (out / "summary.json").read_text()
+
+
+def test_a_users_run_folder_copied_into_a_campaigns_flights_stops_its_replace(tmp_path, capsys):
+    """A marked, untouched run folder inside flights/ is the campaign's only if the campaign's own
+    list names it (found by a fuzz pass: a user's run copied into a sweep's flights/ was deleted
+    by the next sweep into that folder)."""
+    import shutil
+
+    from quadadapt.results.outputs import _only_own
+
+    run = tmp_path / "run"
+    assert _fly(tmp_path, str(run), capsys)[0] == 0
+    sweep = tmp_path / "sw"
+    assert main(["sweep", "sweeps/small.yaml", "--out", str(sweep)]) in (0, 1)
+    capsys.readouterr()
+    assert _only_own(sweep, "sweep")
+    shutil.copytree(run, sweep / "flights" / "my-good-run")
+    assert not _only_own(sweep, "sweep")
+    with pytest.raises(OutputError, match="my-good-run"):
+        check_folder_target(sweep, "sweep")
+
+
+def test_a_staging_name_already_there_is_left_alone(tmp_path, capsys):
+    """The hidden sibling a run is written in gets a free name: a folder already called
+    .NAME.partial-PID (an earlier process's, or the user's) is not removed (it was rmtree'd)."""
+    import os
+
+    target = tmp_path / "r"
+    other = tmp_path / f".r.partial-{os.getpid()}"
+    other.mkdir()
+    (other / "data").write_text("precious")
+    assert _fly(tmp_path, str(target), capsys)[0] == 0
+    assert (other / "data").read_text() == "precious" and folder_kind(target) == "run"
+
+
+def test_an_interrupted_redraw_leaves_the_earlier_figures_whole(tmp_path, capsys, monkeypatch):
+    """figures/ is drawn into a hidden sibling and put in place whole: a redraw stopped half way
+    leaves the earlier draw as it was (it left a mix of two draws), and the run's list names its
+    figures/ folder so that a rerun still replaces the run."""
+    import matplotlib.figure
+
+    target = tmp_path / "run"
+    (tmp_path / "s.yaml").write_text(SHORT.replace("duration_s: 0.01", "duration_s: 0.05"))
+    assert _fly(tmp_path, str(target), capsys)[0] == 0
+    assert main(["figures", str(target)]) == 0
+    before = _tree(target / "figures")
+    calls = []
+    real = matplotlib.figure.Figure.savefig
+
+    def stop_on_second(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", stop_on_second)
+    assert main(["figures", str(target), "--format", "svg"]) == 130
+    assert _tree(target / "figures") == before
+    assert not [p for p in target.iterdir() if ".partial-" in p.name]
+    monkeypatch.undo()
+    capsys.readouterr()
+    assert _fly(tmp_path, str(target), capsys)[0] == 0  # ours alone, figures/ included: replaced

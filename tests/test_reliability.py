@@ -306,3 +306,18 @@ def test_fuzz_a_mutated_scenario_flies_or_is_one_line_exit_2(tmp_path_factory, c
 @pytest.mark.slow
 def test_fuzz_many_mutated_scenarios_fly_or_are_one_line_exit_2(tmp_path_factory, capsys):
     _assert_both_sides_exercised(_flying_fuzz(600, tmp_path_factory, capsys), 600)
+
+
+def test_a_signal_numba_turned_into_a_type_error_is_the_signal():
+    """numba converts a KeyboardInterrupt raised while it unboxes a kernel's arguments into a
+    TypeError ("can't unbox ..."): with a signal noted since the flight was made it is that
+    signal (a sweep stopped by Ctrl-C printed a numba traceback with exit 1, 1 in 8 tries)."""
+    from quadadapt.errors import Interrupted
+    from quadadapt.estimators import guard
+
+    since = guard.signal_count()
+    err = TypeError("can't unbox a <class 'numba.typed.typedlist.List'> as a <NULL>")
+    assert guard.signal_behind(err, since) is None  # no signal: a real error
+    guard.note_signal(Interrupted("SIGTERM", 143))
+    assert isinstance(guard.signal_behind(err, since), Interrupted)
+    assert guard.signal_behind(ValueError("x"), since) is None

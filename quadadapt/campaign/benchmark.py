@@ -1367,6 +1367,7 @@ def _run_into(suite: Suite, out: Path, client, progress: bool, make_figures: boo
             except (KeyboardInterrupt, Interrupted) as exc:  # the scores are complete: keep them
                 figure_note = "figures interrupted; the scores are complete"
                 board["run"]["interrupted"] = getattr(exc, "signal_name", None) or "SIGINT"
+                keep_earlier(out)  # stopped: beside an earlier benchmark folder (with its figures), not over it
             finally:
                 worker.close()
             bar.done()

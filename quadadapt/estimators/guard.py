@@ -115,6 +115,17 @@ def signal_count() -> int:
     return _signals["count"]
 
 
+def signal_behind(exc: BaseException, since: int) -> BaseException | None:
+    """The stopping signal's exception when ``exc`` is what a signal turned into: numba converts a
+    KeyboardInterrupt raised while it unboxes a kernel's arguments into a TypeError (or a
+    SystemError), measured on about 1 in 8 Ctrl-Cs of a sweep. None when no signal arrived after
+    ``since`` (the error is a real one)."""
+    if isinstance(exc, (TypeError, SystemError)) and _signals["count"] != since:
+        last = _signals["last"]
+        return last if isinstance(last, BaseException) else KeyboardInterrupt()
+    return None
+
+
 def raise_lost_signal(since: int) -> None:
     """Raise the stopping signal's exception (KeyboardInterrupt, or Interrupted) that arrived
     after ``since`` (:func:`signal_count`) but never reached the loop calling this: a loop that

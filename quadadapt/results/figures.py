@@ -30,7 +30,8 @@ from quadadapt.errors import OutputError, QuadadaptError
 from quadadapt.results import style
 from quadadapt.results.analysis import w1_from_inertia
 from quadadapt.results.events import checked_events, event_label
-from quadadapt.results.outputs import atomic_path, check_folder_target, mark_folder, write_text_atomic
+from quadadapt.results.outputs import (atomic_path, check_folder_target, commit_folder, discard_folder, record_file,
+                                       stage_folder, write_text_atomic)
 from quadadapt.results.run_folder import load_log, load_summary
 
 AXES_XYZ = ("x", "y", "z")
@@ -361,16 +362,18 @@ def make_figures(run_dir: str | Path, formats: tuple[str, ...] | list[str] = ("p
         raise QuadadaptError(f"figures: --dpi {dpi} is outside [{MIN_DPI}, {MAX_DPI}]")
     run = Path(run_dir)
     data = read_run(run)
-    out = check_folder_target(run / "figures", "figures", "figures")
+    final = check_folder_target(run / "figures", "figures", "figures")
     plt = _pyplot()
     figs = build_figures(run, include_transient, data)
     try:
-        out.mkdir(exist_ok=True)
-        mark_folder(out, "figures")
-    except OSError as exc:
+        # Drawn into a hidden sibling and put in place whole (outputs.stage_folder/commit_folder):
+        # an interrupted redraw leaves the earlier figures as they were, never a mix of two draws,
+        # and the folder's list holds only what this draw wrote.
+        out = stage_folder(final, "figures", "figures")
+    except OutputError:
         for fig in figs.values():
             plt.close(fig)
-        raise OutputError(f"figures {out}: cannot write the figures here: {exc.strerror or exc}") from None
+        raise
     manifest: dict[str, Any] = {"run": str(run), "dpi": dpi, "formats": list(formats), "status": data[0].get("status"),
                                 "figures": {}}
     try:
@@ -392,8 +395,13 @@ def make_figures(run_dir: str | Path, formats: tuple[str, ...] | list[str] = ("p
                     entries.append(entry)
                 manifest["figures"][name] = {"file": files[0], "files": files, "axes": entries, "text_outside_canvas": clipped,
                                            "labels_over_ticks": over_ticks}
+        write_text_atomic(out / "figures.json", json.dumps(manifest, indent=2) + "\n")
+    except BaseException:
+        discard_folder(out)
+        raise
     finally:
         for fig in figs.values():
             plt.close(fig)
-    write_text_atomic(out / "figures.json", json.dumps(manifest, indent=2) + "\n")
+    commit_folder(out, final, "figures", "figures")
+    record_file(final)  # the run folder's list now names its figures/ folder
     return manifest

@@ -73,6 +73,8 @@ def folder_kind(folder: str | Path) -> str | None:
     return kind if isinstance(kind, str) else None
 
 
+FOLDER_STAMP = ["folder"]  # a marked subfolder's entry in its parent's list (its files are in its own)
+
 # Where a marked folder may hold another marked folder, and of which kind.
 _NESTED = {("run", "figures"): "figures", ("benchmark", "figures"): "figures"}
 _NESTED_IN_FLIGHTS = ("sweep", "benchmark")
@@ -90,8 +92,12 @@ def _unrecorded(folder: Path, kind: str, files: dict, rel: str = "") -> str | No
             return name
         if entry.is_dir():
             if (entry / MARKER).exists():
+                # A marked folder must be one this folder's writer put there (listed), of the kind
+                # expected there, and its own by the same rule: a run folder of the user's copied
+                # into a sweep's flights/ is theirs.
                 expect = "run" if rel == "flights" and kind in _NESTED_IN_FLIGHTS else _NESTED.get((kind, name))
-                if expect is None or folder_kind(entry) != expect or not _only_own(entry, expect):
+                if (expect is None or files.get(name + "/") != FOLDER_STAMP or folder_kind(entry) != expect
+                        or not _only_own(entry, expect)):
                     return name
                 continue
             inner = _unrecorded(folder, kind, files, name)
@@ -259,7 +265,9 @@ def _scan(folder: Path, rel: str = "") -> dict[str, list[int]]:
         if name == MARKER or entry.is_symlink():
             continue
         if entry.is_dir():
-            if not (entry / MARKER).exists():
+            if (entry / MARKER).exists():
+                files[name + "/"] = FOLDER_STAMP  # a marked folder of ours: listed, its files in its own list
+            else:
                 files.update(_scan(folder, name))
             continue
         stamp = _stamp(entry)
@@ -295,10 +303,13 @@ def record_file(path: str | Path) -> None:
     data = _read_marker(folder)
     if data is None or not isinstance(data.get("files"), dict):
         return
-    stamp = _stamp(path)
+    if path.is_dir() and (path / MARKER).exists():
+        key, stamp = path.name + "/", FOLDER_STAMP  # a marked folder of ours made inside (a run's figures/)
+    else:
+        key, stamp = path.name, _stamp(path)
     if stamp is None:
         return
-    data["files"][path.name] = stamp
+    data["files"][key] = stamp
     try:
         write_text_atomic(folder / MARKER, json.dumps(data, sort_keys=True) + "\n")
     except OutputError:
@@ -325,9 +336,7 @@ def stage_folder(out: str | Path, kind: str, flag: str = "--out") -> Path:
                           f"at most {limit - _SUFFIX_ROOM})")
     try:
         resolved.parent.mkdir(parents=True, exist_ok=True)
-        tmp = resolved.parent / f".{name}.partial-{os.getpid()}"
-        if tmp.exists():  # left by an earlier process of the same id that was killed
-            shutil.rmtree(tmp)
+        tmp = _free_name(resolved.parent / f".{name}.partial-{os.getpid()}")  # never over what is there
         tmp.mkdir()
         probe = tmp / ".write-test"
         probe.write_bytes(b"0")
@@ -355,12 +364,17 @@ def committed_path(out: str | Path) -> Path:
     return _COMMITTED.get(path.resolve(), path)
 
 
-def _interrupted_sibling(target: Path) -> Path:
-    base = target.with_name(f"{target.name}.interrupted-{os.getpid()}")
+def _free_name(base: Path) -> Path:
+    """``base``, or ``base-1``, ``base-2``, ... : the first name nothing has (an earlier process of
+    the same id may have left one, or a user may have made one: neither is removed)."""
     k, candidate = 1, base
     while candidate.exists() or candidate.is_symlink():
         candidate, k = base.with_name(f"{base.name}-{k}"), k + 1
     return candidate
+
+
+def _interrupted_sibling(target: Path) -> Path:
+    return _free_name(target.with_name(f"{target.name}.interrupted-{os.getpid()}"))
 
 
 def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--out") -> None:
@@ -392,9 +406,7 @@ def commit_folder(tmp: str | Path, out: str | Path, kind: str, flag: str = "--ou
             raise OutputError(f"{exc} (it changed while this {kind} was made; the new {kind} folder is kept as "
                               f"{kept})") from None
         if target.exists():
-            old = target.parent / f".{target.name}.old-{os.getpid()}"
-            if old.exists():
-                shutil.rmtree(old)
+            old = _free_name(target.parent / f".{target.name}.old-{os.getpid()}")
             target.rename(old)
         try:
             tmp.rename(target)

@@ -35,7 +35,8 @@ from quadadapt.sim import compiled
 from quadadapt.sim.compiled import many as compiled_many
 from quadadapt.sim.compiled import single as compiled_single
 from quadadapt.sim.flight import FlightResult, estimator_answers
-from quadadapt.estimators.guard import EstimatorFault, fmt, nonfinite_rows, raise_lost_signal, signal_count, watch_sigint
+from quadadapt.estimators.guard import (EstimatorFault, fmt, nonfinite_rows, raise_lost_signal, signal_behind, signal_count,
+                                        watch_sigint)
 from quadadapt.sim.loop import ControlLoop, Fault, guard_estimators
 from quadadapt.sim.monitor import divergence_reason, suspects
 from quadadapt.sim.recorder import BLOCK_SAMPLES, Recorder
@@ -166,13 +167,19 @@ class BatchFlight:
         profiler is off while they step (:func:`quadadapt.plant.engine.profiler_off`)."""
         # --- compiled fast path hook (quadadapt.sim.compiled): same numbers, tested to 1e-12.
         self.path = compiled.choose(self.path_requested, compiled_single.unsupported(self))
-        if self.path == "compiled":
-            start = time.perf_counter()
-            with watch_sigint(), profiler_off():
-                out = compiled_many.fly_batch(self, progress)
-            return self._results(out["reasons"], out["at"], out["updates"], time.perf_counter() - start)
-        with watch_sigint(), profiler_off():  # a KeyboardInterrupt an estimator raises itself is its failure
-            return self._run_python(progress)
+        try:
+            if self.path == "compiled":
+                start = time.perf_counter()
+                with watch_sigint(), profiler_off():
+                    out = compiled_many.fly_batch(self, progress)
+                return self._results(out["reasons"], out["at"], out["updates"], time.perf_counter() - start)
+            with watch_sigint(), profiler_off():  # a KeyboardInterrupt an estimator raises itself is its failure
+                return self._run_python(progress)
+        except (TypeError, SystemError) as exc:  # a signal numba turned into an unboxing error
+            behind = signal_behind(exc, self._signals_since)
+            if behind is None:
+                raise
+            raise behind from None
 
     def _run_python(self, progress: Callable[[int], None] | None) -> list[FlightResult]:
         b, n = self.batch, self.n

@@ -31,8 +31,8 @@ from quadadapt.plant.vehicle import Vehicle
 from quadadapt.config import Scenario
 from quadadapt.sim import compiled
 from quadadapt.sim.compiled import single as compiled_single
-from quadadapt.estimators.guard import (EstimatorFault, Guarded, finite_components, fmt, raise_lost_signal, signal_count,
-                                        unguarded, watch_sigint)
+from quadadapt.estimators.guard import (EstimatorFault, Guarded, finite_components, fmt, raise_lost_signal, signal_behind,
+                                        signal_count, unguarded, watch_sigint)
 from quadadapt.sim.loop import ControlLoop, Fault, control_callback, guard_estimators  # noqa: F401  (control_callback: public here)
 from quadadapt.sim.monitor import divergence_reason
 from quadadapt.sim import plant_io
@@ -314,6 +314,11 @@ class Flight:
                 interrupted = "SIGINT"
             except Interrupted as exc:
                 interrupted = exc.signal_name
+            except (TypeError, SystemError) as exc:
+                behind = signal_behind(exc, self._signals_since)
+                if behind is None:
+                    raise
+                interrupted = getattr(behind, "signal_name", None) or "SIGINT"
             if reason is None and interrupted is None:
                 reason, at = self._final_check()
             return self._result(reason, at, time.perf_counter() - start, interrupted)
