@@ -8,6 +8,7 @@ each refusal every file that was there is checked, byte for byte.
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -103,6 +104,14 @@ def test_a_folder_without_a_marker_is_never_ours_and_an_old_marker_goes_by_names
     (target / "my-notes.md").write_text("mine")  # a user's file in an old run folder: no longer ours alone
     code, err = _fly(tmp_path, str(target), capsys)
     assert code == 2 and (target / "my-notes.md").read_text() == "mine"
+    (target / "my-notes.md").unlink()
+    (target / MARKER).write_text('{"kind": "run"}\n')
+    time.sleep(0.05)  # past the file system's timestamp tick (a few ms)
+    with open(target / "summary.json", "a") as f:  # edited after the old marker was written: the user's
+        f.write("\n")
+    edited = (target / "summary.json").read_text()
+    code, err = _fly(tmp_path, str(target), capsys)
+    assert code == 2 and (target / "summary.json").read_text() == edited
 
 
 def test_an_unfinished_write_stops_a_replace_and_is_kept(tmp_path, capsys):
@@ -136,8 +145,8 @@ def test_a_default_export_never_overwrites_a_file_that_is_not_ours(tmp_path, cap
 def test_a_folder_of_another_kind_is_refused(tmp_path):
     target = tmp_path / "sweep-out"
     target.mkdir()
-    (target / MARKER).write_text('{"kind": "sweep"}\n')
     (target / "results.csv").write_text("a,b\n")
+    (target / MARKER).write_text('{"kind": "sweep"}\n')  # written last, as quadadapt writes it
     with pytest.raises(OutputError, match="quadadapt sweep folder, not a run folder"):
         check_folder_target(target, "run")
     assert check_folder_target(target, "sweep") == target.resolve()

@@ -133,11 +133,18 @@ def _foreign_entry(folder: Path, kind: str) -> str | None:
     return None if _only_own_by_name(folder, kind) else ""
 
 
-def _only_own_by_name(folder: Path, kind: str) -> bool:
-    """The rule for a folder written before manifests: every entry one of the kind's names."""
+def _only_own_by_name(folder: Path, kind: str, marked_ns: int | None = None) -> bool:
+    """The rule for a folder an older version wrote (its marker lists no files): every entry one
+    of the kind's names, and no file newer than the marker (quadadapt wrote the marker last, when
+    the folder was complete, so a file added or edited since is the user's, whatever its name).
+    An unmarked subfolder is held to its parent's marker."""
     known = KNOWN_ENTRIES[kind]
     entries = _listing(folder)
     if entries is None or folder_kind(folder) not in (None, kind):
+        return False
+    own = _stamp(folder / MARKER)
+    marked_ns = own[1] if own is not None else marked_ns
+    if marked_ns is None:
         return False
     for entry in entries:
         name = entry.name
@@ -145,6 +152,8 @@ def _only_own_by_name(folder: Path, kind: str) -> bool:
             return False
         if name == MARKER:
             continue
+        if entry.is_file() and entry.lstat().st_mtime_ns > marked_ns:
+            return False
         if kind == "figures":
             if not (entry.is_file() and (name in known or (name.startswith(_FIGURE_PREFIXES) and name.endswith(_FIGURE_SUFFIXES)))):
                 return False
@@ -152,12 +161,13 @@ def _only_own_by_name(folder: Path, kind: str) -> bool:
         # Inside an older version's marked folder, its subfolders go by the same rule: a marked
         # one by its own marker, an unmarked one (older still) by its names.
         if name == "figures" and kind in ("run", "benchmark"):
-            if not (entry.is_dir() and _nested_own(entry, "figures")):
+            if not (entry.is_dir() and _nested_own(entry, "figures", marked_ns)):
                 return False
             continue
         if name == "flights" and kind in ("sweep", "benchmark"):
             flights = _listing(entry) if entry.is_dir() else None
-            if flights is None or not all(f.is_dir() and not f.is_symlink() and _nested_own(f, "run") for f in flights):
+            if flights is None or not all(f.is_dir() and not f.is_symlink() and _nested_own(f, "run", marked_ns)
+                                          for f in flights):
                 return False
             continue
         if name not in known or entry.is_dir() != (name in _FOLDER_ENTRIES):
@@ -168,9 +178,10 @@ def _only_own_by_name(folder: Path, kind: str) -> bool:
 _FOLDER_ENTRIES = frozenset({"figures", "flights"})
 
 
-def _nested_own(folder: Path, kind: str) -> bool:
-    """A subfolder of an older version's folder: by its marker where it has one, else by names."""
-    return _only_own(folder, kind) if (folder / MARKER).exists() else _only_own_by_name(folder, kind)
+def _nested_own(folder: Path, kind: str, marked_ns: int) -> bool:
+    """A subfolder of an older version's folder: by its marker where it has one, else by names
+    and the parent's marker time."""
+    return _only_own(folder, kind) if (folder / MARKER).exists() else _only_own_by_name(folder, kind, marked_ns)
 
 
 def _listing(folder: Path) -> list[Path] | None:
