@@ -375,3 +375,16 @@ def test_an_interrupted_redraw_leaves_the_earlier_figures_whole(tmp_path, capsys
     monkeypatch.undo()
     capsys.readouterr()
     assert _fly(tmp_path, str(target), capsys)[0] == 0  # ours alone, figures/ included: replaced
+
+
+def test_a_campaigns_long_file_list_is_read_whole(tmp_path):
+    """A sweep's marker lists every flight folder (2,100 for the standard benchmark, ~60 kB): its
+    kind is read from the whole file (it was cut at 4 kB, which read as no marker)."""
+    import json
+
+    from quadadapt.results.outputs import folder_kind
+
+    root = tmp_path
+    files = {f"flights/{i:05d}/": ["folder"] for i in range(2100)}
+    (root / MARKER).write_text(json.dumps({"kind": "sweep", "writer": "quadadapt", "files": files}))
+    assert folder_kind(root) == "sweep"

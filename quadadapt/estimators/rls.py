@@ -465,6 +465,7 @@ def _update(state: np.ndarray, params: np.ndarray, sig: np.ndarray, dt_s: float,
     for i in range(n):
         if active[i] and not (math.isnan(params[i, PR_EIG_MAX]) and math.isnan(params[i, PR_RESET_MIN])):
             need_eig = True
+            break
     if need_eig:
         decomposed = np.zeros(n)  # 1.0: flight i was decomposed
         eig_lam = np.empty((n, PMAX))  # read only where decomposed

@@ -640,6 +640,12 @@ def _fmt(v: float | None, spec: str) -> str:
     return format(v, spec)
 
 
+def _cell(v: float | None) -> str:
+    """An inertia in the table's 11 columns; a negative one one digit shorter, so that its minus
+    sign keeps a space from the column before."""
+    return " " + _fmt(v, ">10.3e") if v is not None and v < 0 else _fmt(v, ">11.4e")
+
+
 def format_table(summary: dict[str, Any]) -> str:
     """The short report identify-log prints."""
     refs = summary["references"]
@@ -651,8 +657,7 @@ def format_table(summary: dict[str, Any]) -> str:
     lines.append(head)
 
     def row(label: str, values, vs_off, vs_refs) -> str:
-        text = f"{label:<24}" + "".join(f"{_fmt(v, '>11.4e')}".rjust(11) if v is None or v >= 0 else " " + _fmt(v, ">10.3e")
-                                        for v in values)  # a minus sign keeps a space before it
+        text = f"{label:<24}" + "".join(_cell(v) for v in values)
         text += "   " + "/".join(_fmt(v, "+.1f") for v in vs_off) if vs_off is not None else "   " + "-"
         for k in refs:
             text += "   " + "/".join(_fmt(v, "+.1f") for v in vs_refs[k])

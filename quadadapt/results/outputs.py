@@ -65,11 +65,8 @@ def _oserror(exc: OSError) -> str:
 
 def folder_kind(folder: str | Path) -> str | None:
     """The kind named by ``folder``'s marker, or None where there is no readable marker."""
-    try:
-        text = (Path(folder) / MARKER).read_text(encoding="utf-8", errors="replace")[:4096]
-        kind = json.loads(text).get("kind")
-    except (OSError, ValueError, AttributeError):
-        return None
+    data = _read_marker(Path(folder))
+    kind = data.get("kind") if data is not None else None
     return kind if isinstance(kind, str) else None
 
 
@@ -288,9 +285,11 @@ def _scan(folder: Path, rel: str = "") -> dict[str, list[int]]:
 
 
 def _read_marker(folder: Path) -> dict | None:
+    """``folder``'s marker as a mapping (its kind, writer and file list), or None where there is
+    no readable one. Read whole up to 16 MiB: a campaign's list names every flight folder."""
     try:
         data = json.loads((folder / MARKER).read_text(encoding="utf-8", errors="replace")[:2**24])
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return None
     return data if isinstance(data, dict) else None
 
