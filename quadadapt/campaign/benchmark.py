@@ -341,19 +341,13 @@ def find_base(name_or_path: str) -> Path:
 
 
 def _check_entry_types(entries: list[dict]) -> None:
-    """Each suite entry's ``type`` one the scenario schema knows, or one line naming the entry."""
-    import difflib
-
-    from quadadapt.config.schema import RECOMMENDED
-    from quadadapt.estimators.zoo import ZOO
-
-    types = sorted([*ZOO, "custom", RECOMMENDED])
-    for j, e in enumerate(entries):
-        t = e.get("type")
-        if t not in types:
-            hint = difflib.get_close_matches(str(t)[:100], types, n=1)
-            raise ScenarioError(f"estimators[{j}].type: must be one of {', '.join(types)}, got {str(t)[:80]!r}"
-                                + (f" (did you mean {hint[0]!r}?)" if hint else ""))
+    """Each suite entry's ``type`` one the scenario schema knows, or the schema's own line naming
+    the entry (with its did-you-mean); the entries' other keys are checked with the flights."""
+    probe = [{"type": e.get("type"), "name": f"entry{j}"} for j, e in enumerate(entries)]
+    try:
+        parse_scenario({"estimators": probe}, source="suite")
+    except ScenarioError as exc:
+        raise ScenarioError(str(exc).removeprefix("suite: ")) from None
 
 
 def resolve_estimators(entries: list, chosen: list[str] | None = None) -> list[dict]:
