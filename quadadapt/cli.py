@@ -523,7 +523,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.set_defaults(func=_cmd_run)
     cmp = sub.add_parser("compare", help="estimated against true inertia across run folders")
     cmp.add_argument("runs", type=text, nargs="+", metavar="RUN_DIR", help="run folders (or sweep flight folders), in the order to list them")
-    cmp.add_argument("--format", type=text, choices=("table", "markdown", "json"), default="table", help="output form (default: table)")
+    cmp.add_argument("--format", choices=("table", "markdown", "json"), default="table", help="output form (default: table)")
     cmp.set_defaults(func=_cmd_compare)
     figures = sub.add_parser("figures", help="figures (the paper's Figs. 1-8 and the inertia) from run folders, as PNG, PDF or SVG")
     figures.add_argument("runs", type=text, nargs="+", metavar="RUN_DIR", help="run folders with a flight.npz (each gets a figures/ folder)")
@@ -565,7 +565,7 @@ def build_parser() -> argparse.ArgumentParser:
     video.set_defaults(func=_cmd_video)
     export = sub.add_parser("export", help="the flight log as a CSV or Parquet table")
     export.add_argument("run", type=text, metavar="RUN_DIR", help="run folder with a flight.npz")
-    export.add_argument("--format", type=text, choices=("csv", "parquet"), default="csv", help="table format (parquet needs pyarrow; default: csv)")
+    export.add_argument("--format", choices=("csv", "parquet"), default="csv", help="table format (parquet needs pyarrow; default: csv)")
     export.add_argument("--out", type=text, help="output file (default: RUN_DIR/flight.csv or flight.parquet)")
     export.set_defaults(func=_cmd_export)
     bench_help = ("what every scenario (and the campaigns) cost against plain MuJoCo stepping; the default (every "

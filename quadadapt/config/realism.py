@@ -308,7 +308,7 @@ def realism_problem(scenario: Any) -> tuple[str, str] | None:
         # The flight flies whole control periods: an event in the last, unflown fraction of
         # duration_s would never be applied (sim/plant_io.py applies those due before a period's end).
         dt = scenario.control_dt_s
-        periods = int(round(scenario.simulation.duration_s / dt))
+        periods = scenario.control_updates
         if e.t_s >= (periods - 1e-9) * dt:
             return (f"events[{i}].t_s", f"{e.t_s:g} s is after the last control period the flight flies ({periods:,} periods "
                                         f"of {dt:g} s end at {periods * dt:g} s; duration {scenario.simulation.duration_s:g} s)")

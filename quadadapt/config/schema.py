@@ -833,6 +833,12 @@ class Scenario(_Record):
         return 1.0 / self.simulation.control_rate_hz
 
     @property
+    def control_updates(self) -> int:
+        """Control periods the flight flies: duration_s in whole periods, rounded (the flight,
+        the batch, the log's size and the event rules all count them this one way)."""
+        return int(round(self.simulation.duration_s / self.control_dt_s))
+
+    @property
     def steps_per_control(self) -> int:
         return int(round(self.control_dt_s / self.simulation.timestep_s))
 
@@ -898,7 +904,7 @@ class Scenario(_Record):
             return ("simulation.control_rate_hz",
                     f"the control period {self.control_dt_s:.6g} s must be a whole number of physics steps "
                     f"of {sim.timestep_s:.6g} s")
-        if round(sim.duration_s / self.control_dt_s) < 1:
+        if self.control_updates < 1:
             return ("simulation.duration_s", f"{sim.duration_s:g} s is shorter than one control period "
                                              f"({self.control_dt_s:.6g} s): nothing would fly")
         log_ratio = sim.control_rate_hz / self.logging.rate_hz
@@ -979,8 +985,7 @@ class Scenario(_Record):
     @property
     def log_samples(self) -> int:
         """Samples the flight's log holds: every controls_per_log-th of its control updates."""
-        updates = int(round(self.simulation.duration_s / self.control_dt_s))
-        return -(-updates // self.controls_per_log)
+        return -(-self.control_updates // self.controls_per_log)
 
     def _log_problem(self) -> tuple[str, str] | None:
         samples, columns = self.log_samples, self.log_columns()
@@ -1022,10 +1027,10 @@ class Scenario(_Record):
         """Conditions that are legal but likely to go wrong."""
         warnings = []
         periods = self.simulation.duration_s / self.control_dt_s
-        if abs(periods - round(periods)) > 1e-6 * max(1.0, periods):
+        if abs(periods - self.control_updates) > 1e-6 * max(1.0, periods):
             warnings.append(f"simulation.duration_s: {self.simulation.duration_s:g} s is not a whole number of control "
                             f"periods ({self.control_dt_s:.6g} s); the flight ends at "
-                            f"{round(periods) * self.control_dt_s:.6g} s")
+                            f"{self.control_updates * self.control_dt_s:.6g} s")
         if self.controller.projection.enabled:
             nominal = self.nominal()
             true_diag = np.diag(self.perturbation().inertia_tensor(nominal))
@@ -1076,6 +1081,10 @@ def parse_scenario(raw: Any, source: str = "scenario") -> Scenario:
         raise ScenarioError(f"{source}: nested too deeply") from None
 
 
+# Keys only a sweep file has (config/sweepfile.py): a file holding one is a sweep, not a scenario.
+SWEEP_ONLY_KEYS = ("base", "grid", "random", "overrides")
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file; raise :class:`ScenarioError` with a one-line message."""
     path = Path(path)
@@ -1083,7 +1092,7 @@ def load_scenario(path: str | Path) -> Scenario:
     if raw is None:
         raw = {}
     if isinstance(raw, dict):
-        sweepish = [k for k in ("base", "grid", "random", "overrides") if k in raw]
+        sweepish = [k for k in SWEEP_ONLY_KEYS if k in raw]
         if sweepish:  # a sweep file given where a scenario goes: say so, not "base: unknown key"
             keys = ", ".join(f"{k}:" for k in sweepish)
             raise ScenarioError(f"{path}: {keys} {'is a sweep key' if len(sweepish) == 1 else 'are sweep keys'}, not a "

@@ -25,7 +25,7 @@ from quadadapt.errors import ScenarioError
 from quadadapt.config.fields import MAX_KEY, SafeName, _key_text, Str, fail, record, render, require_tags, short
 from quadadapt.config.loading import read_yaml
 from quadadapt.config import realism
-from quadadapt.config.schema import MAX_LOG_BYTES, Scenario, _Record, parse_scenario, to_plain
+from quadadapt.config.schema import MAX_LOG_BYTES, SWEEP_ONLY_KEYS, Scenario, _Record, parse_scenario, to_plain
 
 SWEEP_KEYS = ("name", "description", "base", "overrides", "grid", "random", "chunk_size", "threads")
 RANDOM_KEYS = ("count", "seed", "vary")
@@ -492,8 +492,6 @@ def validate_sweep(path: str | Path) -> tuple[str, int]:
 def _scenario_keys() -> frozenset[str]:
     import dataclasses
 
-    from quadadapt.config.schema import Scenario
-
     return frozenset(f.name for f in dataclasses.fields(Scenario))
 
 
@@ -505,7 +503,7 @@ def is_sweep_file(path: str | Path) -> bool:
         raw = read_yaml(path, "scenario")
     except ScenarioError:
         return False
-    return isinstance(raw, dict) and any(k in raw for k in ("base", "grid", "random", "overrides"))
+    return isinstance(raw, dict) and any(k in raw for k in SWEEP_ONLY_KEYS)
 
 
 def sweep_json_schema() -> dict[str, Any]:

@@ -28,11 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .replay import FlightLog, LogInputError
+from .replay import MIN_RATE_HZ, FlightLog, LogInputError
 
 RATE_TOPIC = "vehicle_angular_velocity"
 MOTOR_TOPIC = "actuator_motors"
-MIN_RATE_HZ = 100.0
 MAGIC = b"ULog\x01\x12\x35"
 
 

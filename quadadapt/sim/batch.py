@@ -92,7 +92,7 @@ class BatchFlight:
         trajectories = [s.trajectory_fn() for s in scenarios]
         self._unique = list(dict.fromkeys(trajectories))
         self._traj_index = np.array([self._unique.index(t) for t in trajectories])
-        self.n_updates = int(round(base.simulation.duration_s / base.control_dt_s))
+        self.n_updates = base.control_updates
         # Realism (issue 11): sensors, actuation delay, wind and events, per flight where they differ.
         self.io = plant_io.PlantIO(scenarios, plant_io.BatchPlant(self.batch, self.base_vehicle),
                                    [v.truth for v in self.vehicles], scalar=False) \

@@ -138,7 +138,7 @@ class Flight:
         self.trajectory = scenario.trajectory_fn()
         self.dt_s = scenario.control_dt_s
         self.steps_per_control = scenario.steps_per_control
-        self.n_updates = int(round(scenario.simulation.duration_s / self.dt_s))
+        self.n_updates = scenario.control_updates
         truth = self.vehicle.truth
         self.law = build.control_law([scenario], FLOAT)
         with watch_sigint():  # a user's estimator is imported, built and reset here
