@@ -44,7 +44,7 @@ import numpy as np
 from quadadapt.jit import kernel, stack_zeros
 
 from .base import KIND_CONCURRENT
-from .regression import N_PRIMITIVES, PMAX, RP_NPAR, eigh_rows, eigvalsh_rows
+from .regression import N_PRIMITIVES, PMAX, RP_NPAR, _finite, eigh_rows, eigvalsh_rows
 from .stage import Q_END, Q_REG, Z_END, Z_SCALE, Z_THETA, ZooKernelEstimator, zoo_answer, zoo_point, zoo_reset_row
 
 C_FILLED, C_SINCE, C_REPLACED = Z_END, Z_END + 1, Z_END + 2
@@ -109,15 +109,6 @@ def _stack_info(row: np.ndarray, p: int, out: np.ndarray) -> None:
 # The recording's pruning bound is trusted only beyond this relative roundoff (of the matrices'
 # scale): a trial within it of the best is decomposed as before.
 BOUND_MARGIN = 1e-9
-
-
-@kernel
-def _finite_block(m: np.ndarray, p: int) -> bool:
-    for j in range(p):
-        for k in range(p):
-            if not math.isfinite(m[j, k]):
-                return False
-    return True
 
 
 @kernel
@@ -189,7 +180,7 @@ def concurrent_record(row: np.ndarray, prm: np.ndarray, phi_s: np.ndarray, y: np
             for a in range(3):
                 acc += phi_s[a, j] * phi_s[a, k]
             cand[j, k] = acc
-    if lam_now != lam_now or not _finite_block(cand, p):
+    if lam_now != lam_now or not _finite(cand):  # (zeros beyond p)
         return  # every trial would be non-finite, the first of them NaN: nothing is stored
     # A swap can only win if an upper bound of its λ_min beats the best so far: the Rayleigh
     # quotient at the current weakest direction v, vᵀ(info − slot + cand)v ≥ λ_min(trial) for
